@@ -1,0 +1,10 @@
+"""Test configuration: double precision available for every test.
+
+Float64 is switched on for the whole test session so that tests can run the same scene in
+float32 and float64 side by side (float32 arrays are requested explicitly by dtype).
+Rank promotion stays at JAX's default: jax-md relies on implicit broadcasting internally.
+"""
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
