@@ -149,14 +149,19 @@ def lift(fn: Callable, vals: Sequence[Val]) -> Val:
 
     If every input is known before the run the result is too (computed eagerly).
     """
+    per_particle = any(v.per_particle for v in vals)
+
+    def call(*datas):
+        if not per_particle:
+            return fn(*datas)
+        axes = tuple(0 if v.per_particle else None for v in vals)
+        return jax.vmap(fn, in_axes=axes)(*datas)
+
     if all(v.static is not None for v in vals):
         with jax.ensure_compile_time_eval():
-            out = fn(*[jnp.asarray(v.data) for v in vals])
-        return Val(np.asarray(out))
-    if not any(v.per_particle for v in vals):
-        return Val(fn(*[v.data for v in vals]))
-    axes = tuple(0 if v.per_particle else None for v in vals)
-    return Val(jax.vmap(fn, in_axes=axes)(*[v.data for v in vals]), True)
+            out = call(*[jnp.asarray(v.data) for v in vals])
+        return Val(np.asarray(out), per_particle)
+    return Val(call(*[v.data for v in vals]), per_particle)
 
 
 def _problem_to_error(problem: ArgumentProblem, call_span, arg_nodes) -> SFLError:

@@ -1,0 +1,525 @@
+"""The validated model of a scene file (features §3): :func:`load_case` turns YAML into a :class:`Case`.
+
+Every key of the original schema is recognised. Sections whose capability nauticle-jax does
+not have yet are rejected with a "not supported yet" message, never ignored; unknown keys
+are rejected with the closest valid name. All SFL text is parsed here, so a syntax error is
+reported with the file, the line and the YAML path of the text it came from.
+
+Extensions to the original schema (documented in the README): ``domain.skin``,
+``parameter_space.seed``, ``initial_condition.frame``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sfl import Equation, Expression, SFLError, parse, parse_equation
+from sfl.errors import did_you_mean
+
+from .errors import CaseError
+from .yamltree import YMap, YNode, YScalar, YSeq, kind_name, loads, read
+
+NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+# Built-in symbols of the workspace (features §1.4) and the YAML section names the original
+# reserves. A user cannot declare these as constants, variables or fields.
+BUILTIN_SYMBOLS = {"id", "gid", "r", "numparticles", "write_case", "substeps", "all_steps",
+                   "periodic_jump", "e_i", "e_j", "e_k"}
+SECTION_NAMES = {"simulation", "workspace", "case", "variables", "constants", "fields",
+                 "particle_system", "parameter_space", "domain", "grid", "equations",
+                 "condition", "domain_min", "domain_max", "cell_size", "write_step"}
+
+NOT_SUPPORTED_SIMULATION = {
+    "splitter": "adaptive particle refinement (splitting)",
+    "merger": "adaptive particle refinement (merging)",
+    "sink": "particle sinks",
+    "emitter": "particle emitters",
+    "background": "background-grid interpolation",
+    "solid": "STL solid walls",
+    "time_series": "time-series input",
+    "script": "shell scripts run during a simulation",
+    "rigid_body_system": "rigid bodies",
+}
+
+PARAMETER_DEFAULTS = {
+    "simulated_time": "1",
+    "run_simulation": "true",
+    "print_interval": "1",
+    "confirm_on_exit": "false",
+    "output_format": "ASCII",
+    "file_start": "0",
+    "compile_case": "false",
+    "file_name_digits": "4",
+    "seed": "0",
+}
+
+
+@dataclass(frozen=True)
+class Located:
+    """Where a piece of the scene came from: file, line and YAML path."""
+
+    file: str | None
+    line: int | None
+    path: str
+
+    def describe(self) -> str:
+        """``"scene.yaml:12 (simulation.case.equations[2])"``."""
+        head = self.file or "<scene>"
+        if self.line:
+            head += f":{self.line}"
+        return f"{head} ({self.path})"
+
+    def error(self, message: str, hint: str | None = None) -> CaseError:
+        """A :class:`CaseError` at this place."""
+        return CaseError(message, file=self.file, line=self.line, path=self.path, hint=hint)
+
+
+@dataclass(frozen=True)
+class Text:
+    """A parsed piece of SFL text and where it came from."""
+
+    expr: Expression
+    at: Located
+
+    @property
+    def text(self) -> str:
+        return self.expr.text
+
+
+@dataclass(frozen=True)
+class Definition:
+    """``name: value`` from the constants or variables list."""
+
+    name: str
+    value: Text
+    at: Located
+
+
+@dataclass(frozen=True)
+class FieldDecl:
+    """One entry of ``fields``: initial value (or shape, with ``file``) and flags."""
+
+    name: str
+    value: Text
+    symmetric: bool
+    printable: bool
+    file: Path | None
+    at: Located
+
+
+@dataclass(frozen=True)
+class EquationDecl:
+    """One entry of ``equations``: ``name: lhs = rhs`` and an optional condition."""
+
+    name: str
+    equation: Equation
+    condition: Text | None
+    at: Located
+
+
+@dataclass(frozen=True)
+class DomainDecl:
+    """The ``particle_system.domain`` block (bounds in cell units, as the original)."""
+
+    cell_size: Text
+    minimum: Text
+    maximum: Text
+    boundary: Text
+    skin: Text | None
+    at: Located
+
+
+@dataclass(frozen=True)
+class GridDecl:
+    """One ``grid:`` block: a generated lattice or a point file (``file``)."""
+
+    gid: Text
+    gpos: Text | None
+    gsize: Text | None
+    goffset: Text | None
+    gip_dist: Text | None
+    file: Path | None
+    at: Located
+
+
+@dataclass(frozen=True)
+class OutputDecl:
+    """One ``output:`` block: a text series of ``time data...`` lines."""
+
+    data: Text
+    time: Text
+    file: str
+    condition: Text
+    at: Located
+
+
+@dataclass(frozen=True)
+class InitialCondition:
+    """``initial_condition``: hot start from one of our VTK or HDF5 files."""
+
+    file: Path
+    frame: int | None
+    at: Located
+
+
+@dataclass(frozen=True)
+class Case:
+    """A whole scene, validated; SFL text parsed but nothing evaluated."""
+
+    file: Path | None
+    text: str
+    constants: tuple[Definition, ...]
+    variables: tuple[Definition, ...]
+    domain: DomainDecl | None
+    grids: tuple[GridDecl, ...]
+    fields: tuple[FieldDecl, ...]
+    equations: tuple[EquationDecl, ...]
+    parameters: dict[str, Text] = field(hash=False)
+    outputs: tuple[OutputDecl, ...] = ()
+    initial_condition: InitialCondition | None = None
+
+    @property
+    def folder(self) -> Path:
+        """The folder relative paths in the scene are read from."""
+        return self.file.parent if self.file else Path.cwd()
+
+
+class _Reader:
+    """Walks the YAML tree with the current YAML path, for precise errors."""
+
+    def __init__(self, file: str | None, folder: Path):
+        self.file = file
+        self.folder = folder
+
+    def at(self, node: YNode | None, path: str) -> Located:
+        return Located(self.file, node.line if node is not None else None, path)
+
+    def mapping(self, node: YNode | None, path: str, allowed: dict[str, str | None],
+                repeatable: set[str] = frozenset()) -> YMap:
+        """Check ``node`` is a mapping whose keys are all in ``allowed`` (name -> None, or why not)."""
+        if not isinstance(node, YMap):
+            raise self.at(node, path).error(f"expected a mapping of keys, got {kind_name(node)}")
+        seen = set()
+        for key, value in node.items:
+            sub = f"{path}.{key}"
+            if key not in allowed:
+                raise Located(self.file, value.line, sub).error(
+                    f"unknown key '{key}'{did_you_mean(key, allowed)}",
+                    hint="valid keys here: " + ", ".join(sorted(allowed)))
+            if allowed[key] is not None:
+                raise Located(self.file, value.line, sub).error(
+                    f"'{key}' ({allowed[key]}) is not supported yet by nauticle-jax",
+                    hint="remove this section; the README lists what is supported")
+            if key in seen and key not in repeatable:
+                raise Located(self.file, value.line, sub).error(
+                    f"'{key}' is given twice here")
+            seen.add(key)
+        return node
+
+    def sequence(self, node: YNode | None, path: str) -> list[YNode]:
+        if node is None or (isinstance(node, YScalar) and node.text is None):
+            return []
+        if not isinstance(node, YSeq):
+            raise self.at(node, path).error(
+                f"expected a list ('- name: value' lines), got {kind_name(node)}")
+        return node.items
+
+    def scalar(self, node: YNode | None, path: str) -> str:
+        if not isinstance(node, YScalar) or node.text is None:
+            what = "an empty value" if isinstance(node, YScalar) else kind_name(node)
+            raise self.at(node, path).error(f"expected a value, got {what}")
+        return node.text
+
+    def sfl(self, node: YNode | None, path: str) -> Text:
+        at = self.at(node, path)
+        text = self.scalar(node, path)
+        try:
+            return Text(parse(text), at)
+        except SFLError as err:
+            raise err.located(at.describe()) from None
+
+    def boolean(self, node: YNode | None, path: str) -> bool:
+        text = self.scalar(node, path).strip().lower()
+        if text in ("true", "yes", "1", "on"):
+            return True
+        if text in ("false", "no", "0", "off"):
+            return False
+        raise self.at(node, path).error(f"expected true or false, got '{text}'")
+
+    def file_path(self, node: YNode | None, path: str, must_exist: bool = True) -> Path:
+        text = self.scalar(node, path)
+        p = Path(text)
+        if not p.is_absolute():
+            p = self.folder / p
+        if must_exist and not p.is_file():
+            raise self.at(node, path).error(f"file '{text}' does not exist",
+                                            hint=f"looked for {p}")
+        return p
+
+
+def _check_name(reader: _Reader, name: str, node: YNode, path: str, reserved: set[str]) -> None:
+    if not NAME_RE.match(name):
+        raise reader.at(node, path).error(
+            f"'{name}' is not a valid name: use letters, digits and '_', not starting with a "
+            "digit")
+    if name in reserved:
+        raise reader.at(node, path).error(f"'{name}' is a reserved name (a built-in symbol, "
+                                          "function or section name); choose another name")
+
+
+def _definitions(reader: _Reader, node, path, reserved, taken,
+                 kind: str) -> tuple[Definition, ...]:
+    out = []
+    for i, item in enumerate(reader.sequence(node, path)):
+        sub = f"{path}[{i}]"
+        if not isinstance(item, YMap) or len(item.items) != 1:
+            raise reader.at(item, sub).error("each entry must be one 'name: value' pair",
+                                             hint="e.g. '- rho0: 1000'")
+        name, value = item.items[0]
+        _check_name(reader, name, item, sub, reserved)
+        if name in taken:
+            raise reader.at(item, sub).error(f"'{name}' is already declared as {taken[name]}")
+        taken[name] = kind
+        out.append(Definition(name, reader.sfl(value, f"{sub}.{name}"), reader.at(item, sub)))
+    return tuple(out)
+
+
+def _fields(reader: _Reader, node, path, reserved, taken) -> tuple[FieldDecl, ...]:
+    options = {"symmetric", "print", "file"}
+    out = []
+    for i, item in enumerate(reader.sequence(node, path)):
+        sub = f"{path}[{i}]"
+        if not isinstance(item, YMap):
+            raise reader.at(item, sub).error("each field is a mapping 'name: value' with optional "
+                                             "symmetric, print and file keys")
+        names = [k for k in item.keys() if k not in options]
+        if len(names) != 1:
+            raise reader.at(item, sub).error(
+                "each field entry needs exactly one 'name: value' pair besides the options "
+                f"{sorted(options)}; found {names or 'none'}")
+        name = names[0]
+        _check_name(reader, name, item, sub, reserved)
+        if name in taken:
+            raise reader.at(item, sub).error(f"'{name}' is already declared as {taken[name]}")
+        taken[name] = "a field"
+        sym = item.get("symmetric")
+        prt = item.get("print")
+        fil = item.get("file")
+        out.append(FieldDecl(
+            name=name, value=reader.sfl(item.get(name), f"{sub}.{name}"),
+            symmetric=True if sym is None else reader.boolean(sym, f"{sub}.symmetric"),
+            printable=True if prt is None else reader.boolean(prt, f"{sub}.print"),
+            file=None if fil is None else reader.file_path(fil, f"{sub}.file"),
+            at=reader.at(item, sub)))
+    return tuple(out)
+
+
+def _equations(reader: _Reader, node, path) -> tuple[EquationDecl, ...]:
+    out, names = [], {}
+    for i, item in enumerate(reader.sequence(node, path)):
+        sub = f"{path}[{i}]"
+        if not isinstance(item, YMap):
+            raise reader.at(item, sub).error("each equation is 'name: lhs = rhs' with an optional "
+                                             "'condition'")
+        keys = [k for k in item.keys() if k != "condition"]
+        if len(keys) != 1:
+            raise reader.at(item, sub).error(
+                f"each equation entry needs exactly one 'name: lhs = rhs' pair (and optionally "
+                f"'condition'); found {keys or 'none'}")
+        name = keys[0]
+        if name in names:
+            raise reader.at(item, sub).error(
+                f"equation name '{name}' is used twice (also at {path}[{names[name]}])",
+                hint="equation names must be unique")
+        names[name] = i
+        at = reader.at(item, f"{sub} '{name}'")
+        text = reader.scalar(item.get(name), f"{sub}.{name}")
+        try:
+            eq = parse_equation(text)
+        except SFLError as err:
+            raise err.located(at.describe()) from None
+        cond = item.get("condition")
+        out.append(EquationDecl(name, eq, None if cond is None else
+                                reader.sfl(cond, f"{sub}.condition"), at))
+    return tuple(out)
+
+
+def _domain(reader: _Reader, node, path) -> DomainDecl:
+    keys = {"cell_size": None, "minimum": None, "maximum": None, "boundary": None, "skin": None}
+    m = reader.mapping(node, path, keys)
+    for k in ("cell_size", "minimum", "maximum", "boundary"):
+        if m.get(k) is None:
+            raise reader.at(m, path).error(f"the domain needs '{k}'",
+                                           hint="a domain has cell_size, minimum, maximum and "
+                                                "boundary, each with one component per axis")
+    skin = m.get("skin")
+    return DomainDecl(*(reader.sfl(m.get(k), f"{path}.{k}") for k in
+                        ("cell_size", "minimum", "maximum", "boundary")),
+                      skin=None if skin is None else reader.sfl(skin, f"{path}.skin"),
+                      at=reader.at(m, path))
+
+
+def _grid(reader: _Reader, node, path) -> GridDecl:
+    keys = {"gid": None, "gpos": None, "gsize": None, "goffset": None, "gip_dist": None,
+            "file": None, "fill": "filling an STL surface"}
+    m = reader.mapping(node, path, keys)
+
+    def opt(k):
+        v = m.get(k)
+        return None if v is None else reader.sfl(v, f"{path}.{k}")
+
+    gid = m.get("gid")
+    fil = m.get("file")
+    grid = GridDecl(gid=reader.sfl(gid, f"{path}.gid") if gid is not None else
+                    Text(parse("0"), reader.at(m, path)),
+                    gpos=opt("gpos"), gsize=opt("gsize"), goffset=opt("goffset"),
+                    gip_dist=opt("gip_dist"),
+                    file=None if fil is None else reader.file_path(fil, f"{path}.file"),
+                    at=reader.at(m, path))
+    if grid.file is None:
+        for k in ("gpos", "gsize", "gip_dist"):
+            if getattr(grid, k) is None:
+                raise reader.at(m, path).error(
+                    f"a generated grid needs '{k}'",
+                    hint="give gpos, gsize and gip_dist (goffset and gid default to 0), or "
+                         "'file' to read the points from a text file")
+    else:
+        extra = [k for k in ("gpos", "gsize", "goffset", "gip_dist") if getattr(grid, k)]
+        if extra:
+            raise reader.at(m, path).error(
+                f"a grid read from a file takes only 'gid' besides 'file', not {extra}")
+    return grid
+
+
+def _outputs(reader: _Reader, nodes, path) -> tuple[OutputDecl, ...]:
+    out = []
+    keys = {"data": None, "time": None, "file": None, "condition": None}
+    for i, node in enumerate(nodes):
+        sub = f"{path}[{i}]" if len(nodes) > 1 else path
+        m = reader.mapping(node, sub, keys)
+
+        def get(k, default):
+            v = m.get(k)
+            if v is None:
+                return Text(parse(default), reader.at(m, f"{sub}.{k}"))
+            return reader.sfl(v, f"{sub}.{k}")
+
+        fil = m.get("file")
+        out.append(OutputDecl(
+            data=get("data", "r"), time=get("time", "T"),
+            file=reader.scalar(fil, f"{sub}.file") if fil is not None else "output.txt",
+            condition=get("condition", "true"), at=reader.at(m, sub)))
+    names = [o.file for o in out]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise reader.at(nodes[0], path).error(f"several outputs write the same file {sorted(dup)}")
+    return tuple(out)
+
+
+def _initial_condition(reader: _Reader, node, path) -> InitialCondition:
+    m = reader.mapping(node, path, {"file": None, "frame": None})
+    if m.get("file") is None:
+        raise reader.at(m, path).error("initial_condition needs 'file' (a .vtk or .h5 written "
+                                       "by nauticle-jax)")
+    p = reader.file_path(m.get("file"), f"{path}.file")
+    if p.suffix.lower() not in (".vtk", ".h5", ".hdf5"):
+        raise reader.at(m, path).error(f"cannot hot-start from '{p.name}': expected a .vtk or "
+                                       ".h5 file written by nauticle-jax")
+    frame = m.get("frame")
+    frame_no = None
+    if frame is not None:
+        text = reader.scalar(frame, f"{path}.frame")
+        try:
+            frame_no = int(text)
+        except ValueError:
+            raise reader.at(frame, f"{path}.frame").error(
+                f"frame must be an integer (negative counts from the end), got '{text}'") from None
+    return InitialCondition(p, frame_no, reader.at(m, path))
+
+
+def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]) -> Case:
+    """Validate a YAML tree (see :func:`load_case`)."""
+    fname = str(file) if file else None
+    reader = _Reader(fname, file.parent if file else Path.cwd())
+    root = reader.mapping(tree, "(top level)", {"simulation": None})
+    if root.get("simulation") is None:
+        raise reader.at(root, "(top level)").error("a scene file starts with 'simulation:'")
+    sim_keys: dict[str, str | None] = {"initial_condition": None, "case": None,
+                                       "parameter_space": None, "output": None}
+    sim_keys.update(NOT_SUPPORTED_SIMULATION)
+    sim = reader.mapping(root.get("simulation"), "simulation", sim_keys, repeatable={"output"})
+    ic_node = sim.get("initial_condition")
+    initial = None if ic_node is None else _initial_condition(
+        reader, ic_node, "simulation.initial_condition")
+    case_node = sim.get("case")
+    if case_node is None:
+        raise reader.at(sim, "simulation").error(
+            "'simulation.case' is missing",
+            hint="a scene needs simulation.case with a workspace and equations")
+    case = reader.mapping(case_node, "simulation.case", {"workspace": None, "equations": None})
+    ws = reader.mapping(case.get("workspace"), "simulation.case.workspace",
+                        {"constants": None, "variables": None, "particle_system": None,
+                         "fields": None})
+    reserved = reserved | BUILTIN_SYMBOLS | SECTION_NAMES
+    taken: dict[str, str] = {}
+    constants = _definitions(reader, ws.get("constants"), "simulation.case.workspace.constants",
+                             reserved, taken, "a constant")
+    for c in constants:
+        if c.name == "dt":
+            raise c.at.error("'dt' must be declared under variables, not constants",
+                             hint="the time step is a variable: equations may assign it")
+    variables = _definitions(reader, ws.get("variables"), "simulation.case.workspace.variables",
+                             reserved, taken, "a variable")
+    domain, grids = None, ()
+    ps_node = ws.get("particle_system")
+    if ps_node is not None:
+        ps_path = "simulation.case.workspace.particle_system"
+        ps = reader.mapping(ps_node, ps_path, {"domain": None, "grid": None,
+                                               "springs": "bonded springs"}, repeatable={"grid"})
+        if ps.get("domain") is None:
+            raise reader.at(ps, ps_path).error("the particle system needs a 'domain'")
+        domain = _domain(reader, ps.get("domain"), f"{ps_path}.domain")
+        grid_nodes = ps.get_all("grid")
+        grids = tuple(_grid(reader, g, f"{ps_path}.grid[{i}]") for i, g in enumerate(grid_nodes))
+        if not grids and initial is None:
+            raise reader.at(ps, ps_path).error(
+                "the particle system has no 'grid' block, so there are no particles")
+    fields = _fields(reader, ws.get("fields"), "simulation.case.workspace.fields", reserved,
+                     taken)
+    if fields and domain is None:
+        raise reader.at(ws, "simulation.case.workspace").error(
+            "fields need particles: add a particle_system with a domain and a grid")
+    equations = _equations(reader, case.get("equations"), "simulation.case.equations")
+    pkeys = {k: None for k in PARAMETER_DEFAULTS}
+    params: dict[str, Text] = {}
+    pnode = sim.get("parameter_space")
+    if pnode is not None:
+        pm = reader.mapping(pnode, "simulation.parameter_space", pkeys)
+        for k, v in pm.items:
+            params[k] = reader.sfl(v, f"simulation.parameter_space.{k}")
+    for k, default in PARAMETER_DEFAULTS.items():
+        params.setdefault(k, Text(parse(default), Located(fname, None,
+                                                          f"simulation.parameter_space.{k}")))
+    outputs = _outputs(reader, sim.get_all("output"), "simulation.output")
+    return Case(file=file, text=text, constants=constants, variables=variables, domain=domain,
+                grids=grids, fields=fields, equations=equations, parameters=params,
+                outputs=outputs, initial_condition=initial)
+
+
+def load_case(path: str | Path, reserved: set[str] | None = None) -> Case:
+    """Read and validate a scene file. ``reserved`` are the vocabulary's names (functions...)."""
+    from sfl.registry import default_registry
+
+    reserved = default_registry().reserved() if reserved is None else reserved
+    text, tree = read(path)
+    return case_from_tree(tree, text, Path(path), reserved)
+
+
+def case_from_text(text: str, file: Path | None = None, reserved: set[str] | None = None) -> Case:
+    """Validate scene text (for tests and for scenes stored inside output files)."""
+    from sfl.registry import default_registry
+
+    reserved = default_registry().reserved() if reserved is None else reserved
+    return case_from_tree(loads(text, str(file) if file else "<scene>"), text, file, reserved)

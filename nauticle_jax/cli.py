@@ -1,0 +1,175 @@
+"""The ``nauticle`` command line.
+
+Exit codes: 0 success; 2 a mistake in the scene or the command (one clear message, no
+traceback); 3 the run diverged (frames so far are kept; resume with ``--resume``);
+130 interrupted. Anything else is a bug in nauticle-jax and shows a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from . import __version__
+from .errors import NauticleError
+
+EXIT_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+def _parse_sets(items: list[str] | None) -> dict[str, str]:
+    from .errors import CaseError
+
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise CaseError(f"--set expects NAME=VALUE, got '{item}'",
+                            hint="e.g. --set nu=0.01 or --set simulated_time=0.5")
+        name, value = item.split("=", 1)
+        if not name.strip() or not value.strip():
+            raise CaseError(f"--set expects NAME=VALUE, got '{item}'")
+        out[name.strip()] = value.strip()
+    return out
+
+
+def _load(args):
+    from .scene import load
+
+    return load(args.scene, overrides=_parse_sets(args.set), precision=args.precision)
+
+
+class _Progress:
+    """A rich progress bar: simulated time, steps per second, ETA; plus a run.log line per frame."""
+
+    def __init__(self, simulated_time: float, log: Path | None, quiet: bool):
+        from rich.progress import (BarColumn, Progress, TextColumn, TimeElapsedColumn,
+                                   TimeRemainingColumn)
+
+        self.quiet = quiet
+        self.log = log.open("a") if log else None
+        self.bar = None
+        if not quiet:
+            self.bar = Progress(TextColumn("[bold]t = {task.completed:.4g} / {task.total:.4g}"),
+                                BarColumn(), TextColumn("{task.fields[rate]}"),
+                                TextColumn("elapsed"), TimeElapsedColumn(), TextColumn("ETA"),
+                                TimeRemainingColumn(), transient=False)
+            self.bar.start()
+            self.task = self.bar.add_task("run", total=max(simulated_time, 1e-300), rate="")
+
+    def __call__(self, info) -> None:
+        rate = info.steps / info.frame_seconds if info.frame_seconds > 0 else float("nan")
+        if self.bar is not None:
+            self.bar.update(self.task, completed=info.time, rate=f"{rate:,.0f} steps/s")
+        if self.log is not None:
+            self.log.write(f"frame {info.index:6d}  t = {info.time:.9g}  steps {info.steps:8d}  "
+                           f"total {info.total_steps:10d}  {rate:12.1f} steps/s  "
+                           f"{info.elapsed:10.2f} s\n")
+            self.log.flush()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+        if self.log is not None:
+            self.log.close()
+
+
+def cmd_run(args) -> int:
+    scene = _load(args)
+    out = Path(args.output) if args.output else Path.cwd() / f"{Path(args.scene).stem}_output"
+    out.mkdir(parents=True, exist_ok=True)
+    progress = _Progress(scene.plan.simulated_time, out / "run.log", args.quiet)
+    started = time.perf_counter()
+    try:
+        result = scene.run(out, resume=args.resume, vtk=not args.no_vtk, progress=progress)
+    finally:
+        progress.close()
+    seconds = time.perf_counter() - started
+    n = max(scene.plan.n, 1)
+    rate = result.steps / result.seconds if result.seconds > 0 else float("nan")
+    print(f"done: {result.frames} frames, {result.steps} steps in {seconds:.2f} s "
+          f"({rate:,.0f} steps/s, {rate * n:,.0f} particle-steps/s); output in {out}")
+    return 0
+
+
+def cmd_check(args) -> int:
+    scene = _load(args)
+    scene.check()
+    plan = scene.plan
+    print(f"{args.scene}: OK ({plan.n} particles, {len(plan.equations)} equations, "
+          f"{plan.dt_mode} dt)")
+    return 0
+
+
+def cmd_plan(args) -> int:
+    from .describe import describe_plan
+
+    scene = _load(args)
+    print(describe_plan(scene))
+    return 0
+
+
+def cmd_functions(args) -> int:
+    from sfl.registry import default_registry
+
+    from .describe import describe_functions
+
+    print(describe_functions(default_registry()))
+    return 0
+
+
+def _scene_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scene", help="scene file (YAML)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a constant, variable or parameter_space entry (repeatable)")
+    p.add_argument("--precision", choices=("single", "double"), default="double",
+                   help="float32 or float64 (default: double)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``nauticle``."""
+    parser = argparse.ArgumentParser(
+        prog="nauticle", description="nauticle-jax: run particle scenes written in YAML + SFL.")
+    parser.add_argument("--version", action="version", version=f"nauticle-jax {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    p = sub.add_parser("run", help="run a scene, writing VTK frames, scene.h5 and series")
+    _scene_args(p)
+    p.add_argument("-o", "--output", metavar="DIR",
+                   help="output folder (default: ./<scene name>_output)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in DIR from its last checkpoint")
+    p.add_argument("--no-vtk", action="store_true", help="write scene.h5 only, no VTK files")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+    p = sub.add_parser("check", help="validate a scene without running it")
+    _scene_args(p)
+    p.set_defaults(func=cmd_check)
+    p = sub.add_parser("plan", help="print what the scene needs (fields, neighbours, dt, outputs)")
+    _scene_args(p)
+    p.set_defaults(func=cmd_plan)
+    p = sub.add_parser("functions", help="list the SFL vocabulary")
+    p.set_defaults(func=cmd_functions)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``nauticle`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return EXIT_INPUT
+    try:
+        return args.func(args)
+    except NauticleError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return err.exit_code
+    except KeyboardInterrupt:
+        print("interrupted: frames written so far are kept; continue with --resume",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

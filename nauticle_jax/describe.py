@@ -1,0 +1,97 @@
+"""Human-readable summaries: the Plan (``nauticle plan``) and the vocabulary (``nauticle functions``)."""
+
+from __future__ import annotations
+
+from sfl.evaluator import describe_shape
+from sfl.registry import CATEGORIES, Registry
+
+from .frames import output_times
+
+
+def _list(names) -> str:
+    names = list(names)
+    return ", ".join(names) if names else "none"
+
+
+def describe_plan(scene) -> str:
+    """The plan of a loaded scene, as printed by ``nauticle plan``."""
+    plan = scene.plan
+    lines = [f"Scene: {scene.case.file or '<text>'}"]
+    if plan.n:
+        d = plan.domain
+        box = " x ".join(f"[{lo:g}, {hi:g})" for lo, hi in zip(d.lower, d.upper))
+        lines.append(f"  particles: {plan.n} in {plan.dim}-D; domain {box}; boundaries "
+                     f"{'|'.join(d.boundary)}; cell size {'|'.join(f'{c:g}' for c in plan.cell_size)}")
+    else:
+        lines.append("  particles: none (variables only)")
+    lines.append(f"  precision: {plan.dtype}")
+    frames = output_times(plan.simulated_time, plan.print_interval)
+    if plan.dt_mode == "fixed":
+        lines.append(f"  time step: fixed dt = {plan.dt:g} (lax.scan of a known step count; "
+                     "differentiable)")
+    else:
+        who = [e.name for e in plan.equations if e.lhs == "dt"]
+        lines.append(f"  time step: variable dt, assigned by equation {_list(who)} "
+                     "(a while-loop per frame; forward only)")
+    lines.append(f"  schedule: simulated_time {plan.simulated_time:g}, output every "
+                 f"{plan.print_interval:g} -> {len(frames)} frames after the initial one")
+    lines.append(f"  constants: static (decide shapes/steps): {_list(plan.static_constants)}")
+    lines.append(f"             parameters (array leaves in params): {_list(plan.param_names)}")
+    if plan.derived_constants:
+        lines.append(f"             derived from parameters: {_list(plan.derived_constants)}")
+    carried = [f"{f.name} ({describe_shape(f.tshape)})" for f in plan.fields if f.written]
+    frozen = [f.name for f in plan.fields if not f.written]
+    lines.append(f"  fields carried through the loop: {_list(carried)}")
+    lines.append(f"  fields never written (computed once per frame, not carried): {_list(frozen)}")
+    if plan.n:
+        lines.append(f"  positions r: {'assigned (particles move)' if plan.r_assigned else 'never assigned (fixed)'}")
+    vars_ = [f"{v.name}{' (written)' if v.written else ''}" for v in plan.variables]
+    lines.append(f"  variables: {_list(vars_)}")
+    lines.append(f"  one-level history kept for: {_list(plan.history)}")
+    if plan.needs_neighbours:
+        who = [e.name for e in plan.equations if e.needs_neighbours]
+        nb = scene.program.interactions
+        lines.append(f"  neighbours: needed by {_list(who)}")
+        if nb is not None:
+            lines += ["    " + line for line in nb.describe()]
+        lines.append(f"  kernels: {_list(plan.kernels)}")
+    else:
+        lines.append("  neighbours: not needed (no neighbour list is built)")
+    lines.append(f"  random numbers: {'yes (PRNG key carried, seed ' + str(plan.seed) + ')' if plan.random else 'no'}")
+    printed = [f.name for f in plan.fields if f.printable]
+    lines.append(f"  output per frame: VTK ({plan.output_format}) + HDF5; fields written: "
+                 f"{_list((['r'] if plan.n else []) + printed)}")
+    for o in plan.outputs:
+        lines.append(f"  series '{o.file}': time {o.time}, data {o.data}, when {o.condition}")
+    lines.append("  equations:")
+    for i, e in enumerate(plan.equations):
+        cond = f"   [if {e.condition}]" if e.condition is not None else ""
+        tag = "   [neighbours]" if e.needs_neighbours else ""
+        lines.append(f"    {i + 1:2d}. {e.name}: {e.lhs} = {e.rhs}{cond}{tag}")
+    for note in plan.notes:
+        lines.append(f"  note: {note}")
+    return "\n".join(lines)
+
+
+def describe_functions(registry: Registry) -> str:
+    """Every SFL function, operator and built-in constant, grouped, one line each."""
+    lines = []
+    by_cat: dict[str, list] = {c: [] for c in CATEGORIES}
+    for spec in list(registry.operators.values()) + list(registry.functions.values()):
+        by_cat.setdefault(spec.category, []).append(spec)
+    for cat in by_cat:
+        specs = by_cat[cat]
+        if not specs:
+            continue
+        lines.append(f"{cat}:")
+        for s in specs:
+            args = f"[{s.arity_text()} arg{'s' if s.arity != (1,) else ''}]"
+            lines.append(f"  {s.signature:<34} {args:<10} {s.doc}")
+    lines.append("constants:")
+    for c in registry.constants.values():
+        lines.append(f"  {c.name:<34} {'':<10} {c.doc}")
+    lines.append("symbols of every scene: r (positions), id, gid, numparticles, dt, write_case, "
+                 "substeps, all_steps, e_i/e_j/e_k (basis vectors)")
+    if registry.unsupported:
+        lines.append("not available: " + ", ".join(sorted(registry.unsupported)))
+    return "\n".join(lines)

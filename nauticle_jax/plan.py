@@ -1,0 +1,476 @@
+"""The Plan: what a scene needs, decided before anything is traced (DESIGN "What the Plan decides").
+
+:func:`make_plan` reads a :class:`~nauticle_jax.case.Case` and returns
+
+* a :class:`Plan` — static, hashable configuration: which fields and variables exist and
+  which are written, which need a one-level history, whether neighbours are needed, whether
+  ``r`` moves, fixed or variable ``dt``, the output schedule, which constants are static;
+* a :class:`Setup` — host data decided by the static part: particle positions, grid ids,
+  field values read from files, static constant values, the initial ``params``.
+
+Constants are split three ways: *static* (they decide shapes, step counts or kernels:
+referenced by the domain, grids, parameter space, a fixed ``dt`` or an argument that must
+be known before the run), *parameters* (array leaves in ``params``: differentiable and
+sweepable) and *derived* (computed inside the step from parameters, so gradients flow
+through them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sfl import Expression, parse
+from sfl.ast import Name
+from sfl.errors import SFLArgumentError, did_you_mean
+from sfl.registry import Registry
+
+from . import generation
+from .case import BUILTIN_SYMBOLS, Case, Definition, Located, Text
+from .domain import BOUNDARY_KINDS, Domain
+from .errors import CaseError
+from .hostcontext import HostContext, unit_vectors
+
+DEFAULT_DT = "0.001"  # the original adds dt = 0.001 when a scene does not declare it
+
+
+@dataclass(frozen=True)
+class FieldPlan:
+    """A field: tensor shape per particle, flags, and how the loop uses it."""
+
+    name: str
+    tshape: tuple[int, ...]
+    symmetric: bool
+    printable: bool
+    written: bool
+    read: bool
+    history: bool
+    from_file: bool
+
+
+@dataclass(frozen=True)
+class VariablePlan:
+    """A global variable: tensor shape and how the loop uses it."""
+
+    name: str
+    tshape: tuple[int, ...]
+    written: bool
+    history: bool
+
+
+@dataclass(frozen=True)
+class EquationPlan:
+    """One equation: what it assigns and what it needs."""
+
+    name: str
+    lhs: str
+    target: str                 # "field" | "variable" | "position"
+    rhs: Expression
+    condition: Expression | None
+    where: str                  # location for error messages
+    needs_neighbours: bool
+
+
+@dataclass(frozen=True)
+class OutputPlan:
+    """One ``output:`` text series."""
+
+    data: Expression
+    time: Expression
+    condition: Expression
+    file: str
+    where: str
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Static configuration of a compiled scene (hashable; nothing here is traced)."""
+
+    dim: int | None
+    n: int
+    dtype: str
+    domain: Domain | None
+    cell_size: tuple[float, ...] | None
+    constants: tuple[str, ...]
+    static_constants: tuple[str, ...]
+    param_names: tuple[str, ...]
+    derived_constants: tuple[str, ...]
+    fields: tuple[FieldPlan, ...]
+    variables: tuple[VariablePlan, ...]
+    equations: tuple[EquationPlan, ...]
+    dt_mode: str                # "fixed" | "variable"
+    dt: float | None            # the fixed step (None when equations assign dt)
+    history: tuple[str, ...]
+    random: bool
+    needs_neighbours: bool
+    r_assigned: bool
+    kernels: tuple[str, ...]
+    simulated_time: float
+    print_interval: float
+    file_start: int
+    file_name_digits: int
+    output_format: str          # "ascii" | "binary"
+    seed: int
+    run_condition: Expression | None
+    outputs: tuple[OutputPlan, ...]
+    notes: tuple[str, ...] = ()
+
+    def field(self, name: str) -> FieldPlan | None:
+        """The field called ``name`` (or None)."""
+        return next((f for f in self.fields if f.name == name), None)
+
+    def variable(self, name: str) -> VariablePlan | None:
+        """The variable called ``name`` (or None)."""
+        return next((v for v in self.variables if v.name == name), None)
+
+    @property
+    def carried_fields(self) -> tuple[str, ...]:
+        """Fields that change during the run (written by an equation)."""
+        return tuple(f.name for f in self.fields if f.written)
+
+
+@dataclass
+class Setup:
+    """Host data that goes with a Plan: positions, ids, file data, constant values."""
+
+    positions: np.ndarray | None          # (N, d) float64
+    gid: np.ndarray | None                # (N,)
+    field_files: dict[str, Path]          # name -> text file with one row per particle
+    constant_values: dict[str, np.ndarray]
+    params: dict[str, np.ndarray]         # initial parameter leaves
+    constant_exprs: dict[str, Text]
+    variable_exprs: dict[str, Text]
+    field_exprs: dict[str, Text]
+    static_values: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def _names(expr: Expression) -> set[str]:
+    return expr.names()
+
+
+def _static_arg_names(expr: Expression, registry: Registry) -> set[str]:
+    out: set[str] = set()
+    for call in expr.calls():
+        spec = registry.function(call.func)
+        if spec is None:
+            continue
+        for i in spec.static_args:
+            if i < len(call.args):
+                out |= {n.id for n in call.args[i].walk() if isinstance(n, Name)}
+    return out
+
+
+def _calls(expr: Expression | None, registry: Registry):
+    if expr is None:
+        return []
+    return [(c, registry.function(c.func)) for c in expr.calls()]
+
+
+def _scalar(value: np.ndarray, at: Located, what: str) -> float:
+    if np.shape(value) != ():
+        raise at.error(f"{what} must be a scalar, got shape {np.shape(value)}")
+    return float(value)
+
+
+def _components(value: np.ndarray, dim: int, at: Located, what: str) -> np.ndarray:
+    v = np.asarray(value, dtype=np.float64).reshape(-1)
+    if v.size != dim:
+        raise at.error(f"{what} needs {dim} component{'s' if dim > 1 else ''} (one per axis, "
+                       f"like cell_size), got {v.size}",
+                       hint="separate components with '|', e.g. 0|0 in 2-D")
+    return v
+
+
+def _integer(value: float, at: Located, what: str, minimum: int = 0) -> int:
+    if value != int(value) or value < minimum:
+        raise at.error(f"{what} must be an integer >= {minimum}, got {value:g}")
+    return int(value)
+
+
+def _domain(case: Case, host: HostContext) -> tuple[Domain, tuple[float, ...]]:
+    decl = case.domain
+    cell = np.asarray(host.evaluate(decl.cell_size), dtype=np.float64).reshape(-1)
+    dim = cell.size
+    if dim not in (1, 2, 3):
+        raise decl.cell_size.at.error(f"cell_size must have 1, 2 or 3 components, got {dim}")
+    if np.any(cell <= 0):
+        raise decl.cell_size.at.error(f"cell_size must be positive, got {cell.tolist()}")
+    lo = _components(host.evaluate(decl.minimum), dim, decl.minimum.at, "domain.minimum")
+    hi = _components(host.evaluate(decl.maximum), dim, decl.maximum.at, "domain.maximum")
+    codes = _components(host.evaluate(decl.boundary), dim, decl.boundary.at, "domain.boundary")
+    if np.any(hi <= lo):
+        raise decl.maximum.at.error(f"domain.maximum {hi.tolist()} must exceed domain.minimum "
+                                    f"{lo.tolist()} on every axis")
+    kinds = []
+    for c in codes:
+        if c not in (0, 1, 2):
+            raise decl.boundary.at.error(
+                f"boundary codes are periodic (0), symmetric (1) or cutoff (2), got {c:g}",
+                hint="e.g. boundary: periodic|symmetric")
+        kinds.append(BOUNDARY_KINDS[int(c)])
+    # The original gives the bounds in cell units: physical bound = index * cell_size.
+    domain = Domain(lower=tuple(float(x) for x in lo * cell),
+                    upper=tuple(float(x) for x in hi * cell), boundary=tuple(kinds))
+    return domain, tuple(float(c) for c in cell)
+
+
+def _grids(case: Case, host: HostContext, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    blocks, gids = [], []
+    for g in case.grids:
+        gid = _scalar(host.evaluate(g.gid), g.gid.at, "gid")
+        if g.file is not None:
+            try:
+                pts = generation.read_points(g.file, dim)
+            except ValueError as err:
+                raise g.at.error(str(err)) from None
+        else:
+            vals = {k: _components(host.evaluate(getattr(g, k)), dim, getattr(g, k).at, k)
+                    for k in ("gpos", "gsize", "gip_dist")}
+            off = (np.zeros(dim) if g.goffset is None else
+                   _components(host.evaluate(g.goffset), dim, g.goffset.at, "goffset"))
+            try:
+                pts = generation.lattice(vals["gpos"], vals["gsize"], vals["gip_dist"], off)
+            except ValueError as err:
+                raise g.at.error(str(err)) from None
+        blocks.append(pts)
+        gids.append(np.full(len(pts), gid))
+    if not blocks:
+        return np.zeros((0, dim)), np.zeros(0)
+    return np.concatenate(blocks), np.concatenate(gids)
+
+
+def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[Plan, Setup]:
+    """Analyse a validated case: the static :class:`Plan` and the host :class:`Setup`."""
+    np_dtype = np.dtype(dtype)
+    constants = list(case.constants)
+    variables = list(case.variables)
+    notes = []
+    if not any(v.name == "dt" for v in variables):
+        variables.insert(0, Definition("dt", Text(parse(DEFAULT_DT), Located(
+            str(case.file) if case.file else None, None, "simulation.case.workspace.variables")),
+            Located(None, None, "(default dt)")))
+        notes.append(f"dt is not declared: using dt = {DEFAULT_DT} as the original does")
+    const_names = [c.name for c in constants]
+    var_names = [v.name for v in variables]
+    field_names = [f.name for f in case.fields]
+    kinds = {**{c: "a constant" for c in const_names}, **{v: "a variable" for v in var_names},
+             **{f: "a field" for f in field_names}}
+
+    # --- equations: targets, needs ----------------------------------------------------
+    eq_plans = []
+    written: set[str] = set()
+    read: set[str] = set()
+    history: set[str] = set()
+    kernels: set[str] = set()
+    random = needs_nbrs = False
+    assignable = set(var_names) | set(field_names) | {"r"}
+    for eq in case.equations:
+        lhs = eq.equation.lhs
+        at = eq.at
+        if lhs not in assignable:
+            span = eq.equation.lhs_span
+            if lhs in const_names:
+                msg = f"'{lhs}' is a constant and cannot be assigned"
+                hint = "declare it under variables (global) or fields (per particle)"
+            elif lhs in BUILTIN_SYMBOLS:
+                msg = f"'{lhs}' is a built-in symbol and cannot be assigned"
+                hint = None
+            else:
+                msg = (f"'{lhs}' is assigned but never declared"
+                       f"{did_you_mean(lhs, assignable)}")
+                hint = "declare it under variables or fields in the workspace"
+            raise SFLArgumentError(msg, eq.equation.text, span[0], span[1], hint,
+                                   where=at.describe())
+        target = "position" if lhs == "r" else ("variable" if lhs in var_names else "field")
+        written.add(lhs)
+        eq_nbrs = False
+        for expr in (eq.equation.rhs, eq.condition.expr if eq.condition else None):
+            if expr is None:
+                continue
+            read |= _names(expr)
+            for call, spec in _calls(expr, registry):
+                if spec is None:
+                    continue
+                random |= spec.random
+                eq_nbrs |= spec.needs_neighbours
+                if spec.kernel_arg is not None and spec.kernel_arg < len(call.args):
+                    kernels.add(str(call.args[spec.kernel_arg]))
+                for i in spec.history_args:
+                    arg = call.args[i] if i < len(call.args) else None
+                    if isinstance(arg, Name):
+                        if arg.id in const_names:
+                            raise SFLArgumentError(
+                                f"{spec.name} reads the value of '{arg.id}' before its last "
+                                "assignment, but constants are never assigned",
+                                eq.equation.text, arg.span[0], arg.span[1],
+                                where=at.describe())
+                        history.add(arg.id)
+        needs_nbrs |= eq_nbrs
+        eq_plans.append(EquationPlan(
+            name=eq.name, lhs=lhs, target=target, rhs=eq.equation.rhs,
+            condition=eq.condition.expr if eq.condition else None, where=at.describe(),
+            needs_neighbours=eq_nbrs))
+    for o in case.outputs:
+        for t in (o.data, o.time, o.condition):
+            read |= _names(t.expr)
+            random |= any(s is not None and s.random for _, s in _calls(t.expr, registry))
+    run_text = case.parameters["run_simulation"]
+    read |= _names(run_text.expr)
+
+    dt_mode = "variable" if "dt" in written else "fixed"
+
+    # --- which constants are static ---------------------------------------------------
+    roots: set[str] = set()
+    if case.domain is not None:
+        d = case.domain
+        for t in (d.cell_size, d.minimum, d.maximum, d.boundary, d.skin):
+            if t is not None:
+                roots |= _names(t.expr)
+        for g in case.grids:
+            for t in (g.gid, g.gpos, g.gsize, g.goffset, g.gip_dist):
+                if t is not None:
+                    roots |= _names(t.expr)
+    for k, t in case.parameters.items():
+        if k != "run_simulation":
+            roots |= _names(t.expr)
+    dt_def = next(v for v in variables if v.name == "dt")
+    if dt_mode == "fixed":
+        roots |= _names(dt_def.value.expr)
+    all_exprs = [e.equation.rhs for e in case.equations]
+    all_exprs += [e.condition.expr for e in case.equations if e.condition]
+    all_exprs += [f.value.expr for f in case.fields] + [v.value.expr for v in variables]
+    all_exprs += [c.value.expr for c in constants]
+    all_exprs += [t.expr for o in case.outputs for t in (o.data, o.time, o.condition)]
+    for expr in all_exprs:
+        roots |= _static_arg_names(expr, registry)
+    const_expr = {c.name: c.value for c in constants}
+    static: set[str] = set()
+    stack = [n for n in roots if n in const_expr]
+    while stack:
+        name = stack.pop()
+        if name in static:
+            continue
+        static.add(name)
+        stack += [n for n in _names(const_expr[name].expr) if n in const_expr]
+
+    # --- evaluate all constants on the host, in order ----------------------------------
+    values: dict[str, np.ndarray] = {}
+    unavailable = {n: kinds[n] for n in kinds}
+    unavailable.update({b: "a built-in particle symbol" for b in BUILTIN_SYMBOLS})
+    host = HostContext(registry, np_dtype, values, unavailable, "a constant")
+    for c in constants:
+        unavailable.pop(c.name, None)
+        values[c.name] = host.evaluate(c.value)
+
+    domain = cell_size = None
+    positions = gid = None
+    dim = None
+    n = 0
+    if case.domain is not None:
+        host.purpose = "the domain"
+        domain, cell_size = _domain(case, host)
+        dim = domain.dim
+        values_with_units = dict(values)
+        values_with_units.update(unit_vectors(dim, np_dtype))
+        host.values = values_with_units
+        host.purpose = "a grid"
+        positions, gid = _grids(case, host, dim)
+        n = len(positions)
+        if n == 0 and case.initial_condition is None:
+            raise case.domain.at.error("the grids generate no particles",
+                                       hint="check gsize against gip_dist")
+        if n and domain is not None:
+            lo, hi = np.array(domain.lower), np.array(domain.upper)
+            outside = np.any((positions < lo - 1e-9) | (positions > hi + 1e-9), axis=1)
+            if np.any(outside):
+                i = int(np.argmax(outside))
+                raise case.grids[0].at.error(
+                    f"{int(outside.sum())} generated particles lie outside the domain "
+                    f"[{lo.tolist()}, {hi.tolist()}] (first: particle {i} at "
+                    f"{positions[i].tolist()})",
+                    hint="domain minimum/maximum are in cell units: physical bound = value * "
+                         "cell_size")
+        host.values = values
+
+    # --- parameter space ------------------------------------------------------------------
+    host.purpose = "the parameter space"
+    pvals = {}
+    for key in ("simulated_time", "print_interval", "file_start", "file_name_digits",
+                "output_format", "seed"):
+        t = case.parameters[key]
+        pvals[key] = _scalar(host.evaluate(t), t.at, key)
+    p_at = {k: case.parameters[k].at for k in case.parameters}
+    if pvals["simulated_time"] < 0:
+        raise p_at["simulated_time"].error("simulated_time must not be negative")
+    if pvals["print_interval"] <= 0:
+        raise p_at["print_interval"].error("print_interval must be positive")
+    if pvals["output_format"] not in (0, 1):
+        raise p_at["output_format"].error("output_format is ASCII or BINARY")
+    run_condition = None
+    run_names = _names(run_text.expr)
+    if run_names - set(values) - set(registry.constants):
+        run_condition = run_text.expr
+    elif not _scalar(host.evaluate(run_text), run_text.at, "run_simulation"):
+        notes.append("run_simulation is false: nothing will be simulated")
+        pvals["simulated_time"] = 0.0
+    dt_fixed = None
+    if dt_mode == "fixed":
+        host.purpose = "a fixed dt"
+        dt_fixed = _scalar(host.evaluate(dt_def.value), dt_def.value.at, "dt")
+        if not dt_fixed > 0:
+            raise dt_def.value.at.error(f"dt must be positive, got {dt_fixed:g}")
+
+    # --- fields ---------------------------------------------------------------------------
+    field_files = {}
+    for f in case.fields:
+        if f.file is not None:
+            field_files[f.name] = f.file
+    params = {c: values[c] for c in const_names if c not in static and
+              not (_names(const_expr[c].expr) & (set(const_names) - static))}
+    derived = tuple(c for c in const_names if c not in static and c not in params)
+
+    field_plans = tuple(FieldPlan(
+        name=f.name, tshape=(), symmetric=f.symmetric, printable=f.printable,
+        written=f.name in written, read=f.name in read, history=f.name in history,
+        from_file=f.file is not None) for f in case.fields)
+    var_plans = tuple(VariablePlan(name=v.name, tshape=(), written=v.name in written,
+                                   history=v.name in history) for v in variables)
+    outputs = tuple(OutputPlan(o.data.expr, o.time.expr, o.condition.expr, o.file,
+                               o.at.describe()) for o in case.outputs)
+    plan = Plan(
+        dim=dim, n=n, dtype=np_dtype.name, domain=domain, cell_size=cell_size,
+        constants=tuple(const_names), static_constants=tuple(c for c in const_names if c in static),
+        param_names=tuple(params), derived_constants=derived, fields=field_plans,
+        variables=var_plans, equations=tuple(eq_plans), dt_mode=dt_mode, dt=dt_fixed,
+        history=tuple(sorted(history)), random=random, needs_neighbours=needs_nbrs,
+        r_assigned="r" in written, kernels=tuple(sorted(kernels)),
+        simulated_time=pvals["simulated_time"], print_interval=pvals["print_interval"],
+        file_start=_integer(pvals["file_start"], p_at["file_start"], "file_start"),
+        file_name_digits=_integer(pvals["file_name_digits"], p_at["file_name_digits"],
+                                  "file_name_digits", 1),
+        output_format="binary" if pvals["output_format"] == 1 else "ascii",
+        seed=_integer(pvals["seed"], p_at["seed"], "seed"), run_condition=run_condition,
+        outputs=outputs, notes=tuple(notes))
+    setup = Setup(positions=positions, gid=gid, field_files=field_files, constant_values=values,
+                  params=params, constant_exprs=const_expr,
+                  variable_exprs={v.name: v.value for v in variables},
+                  field_exprs={f.name: f.value for f in case.fields},
+                  static_values={c: values[c] for c in static})
+    return plan, setup
+
+
+def with_shapes(plan: Plan, field_shapes: dict[str, tuple], var_shapes: dict[str, tuple]) -> Plan:
+    """The plan with tensor shapes filled in (found by tracing the initial state)."""
+    from dataclasses import replace
+    return replace(plan,
+                   fields=tuple(replace(f, tshape=tuple(field_shapes[f.name])) for f in plan.fields),
+                   variables=tuple(replace(v, tshape=tuple(var_shapes[v.name]))
+                                   for v in plan.variables))
+
+
+def resolve_path(case: Case, text: str) -> Path:
+    """A path from the scene, relative to the scene file's folder."""
+    p = Path(text)
+    return p if p.is_absolute() else case.folder / p

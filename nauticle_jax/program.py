@@ -1,0 +1,318 @@
+"""The compiled scene: pure functions built from a Plan.
+
+``Program.init(params)`` makes the initial :class:`~nauticle_jax.state.State`;
+``Program.step(params, state, dt, write_case)`` advances it by one step. Both are pure and
+traceable: the SFL trees are walked once, while JAX traces them.
+
+Fields that no equation writes are *frozen*: they are computed from ``params`` by
+:meth:`Program.frozen` (once per frame, outside the time loop) instead of being carried
+through the scan.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sfl import SFLShapeError, Val
+from sfl.errors import SFLArgumentError
+from sfl.evaluator import describe_shape, evaluate_expression
+from sfl.registry import Registry
+
+from . import generation
+from .context import SceneContext, builtin_symbols
+from .errors import CaseError
+from .plan import Plan, Setup, with_shapes
+from .state import State
+
+
+def position_tshape(dim: int) -> tuple[int, ...]:
+    """Shape of one position: a d-vector, or a scalar in 1-D (d x 1 tensors collapse)."""
+    return () if dim == 1 else (dim,)
+
+
+def _first(x):
+    """First element of each particle's tensor: (N, *t) -> (N,), or () -> ()."""
+    if x.ndim == 0:
+        return x
+    return x.reshape(x.shape[0], -1)[:, 0]
+
+
+class Program:
+    """Pure init/step functions for one scene (see module docstring)."""
+
+    def __init__(self, plan: Plan, setup: Setup, registry: Registry,
+                 initial_values: dict[str, np.ndarray] | None = None,
+                 interactions_factory=None):
+        self.registry = registry
+        self.setup = setup
+        self.plan = plan
+        self.dtype = jnp.dtype(plan.dtype)
+        self.n = plan.n
+        self.initial_values = initial_values or {}
+        self.trace_count = 0
+        self.interactions = interactions_factory(self) if interactions_factory else None
+        self._file_data = self._read_field_files()
+        shapes = jax.eval_shape(self._init_all, self.default_params(), jax.random.key(0))
+        fshapes = {k: v.shape[1:] for k, v in shapes[0].items()}
+        vshapes = {k: v.shape for k, v in shapes[1].items()}
+        self.plan = with_shapes(plan, fshapes, vshapes)
+        written = set(self.plan.carried_fields)
+        self.carried = tuple(f.name for f in self.plan.fields if f.name in written)
+        if self.n:
+            self.carried = (("r",) if self.plan.r_assigned else ()) + self.carried
+        self.frozen_names = tuple(k for k in fshapes if k not in self.carried)
+
+    # --- parameters and constants ----------------------------------------------------------
+    def default_params(self) -> dict[str, jax.Array]:
+        """The scene's parameter leaves at their file values, as arrays of the scene dtype."""
+        return {k: jnp.asarray(v, self.dtype) for k, v in self.setup.params.items()}
+
+    def constants(self, params: dict[str, Any]) -> dict[str, Val]:
+        """Every constant's value: static (NumPy), parameter leaf, or derived (traced)."""
+        plan = self.plan
+        missing = set(plan.param_names) - set(params)
+        if missing:
+            raise CaseError(f"params lacks {sorted(missing)}; pass the dict from scene.params "
+                            "(with values changed, not keys removed)")
+        extra = set(params) - set(plan.param_names)
+        if extra:
+            from .errors import StaticParameterError
+            static = sorted(extra & set(plan.static_constants))
+            if static:
+                raise StaticParameterError(
+                    f"constant(s) {static} decide shapes or step counts (domain, grid, output "
+                    "schedule, a fixed dt or a kernel), so they are not parameters: they cannot "
+                    "be swept or differentiated; change them for a whole run with --set")
+            raise CaseError(f"params has unknown entries {sorted(extra)}; parameters are "
+                            f"{list(plan.param_names)}")
+        out: dict[str, Val] = {}
+        ctx = SceneContext(self.registry, self.dtype, None, fields={}, variables={}, history={},
+                           constants=out, builtins={})
+        for name in plan.constants:
+            if name in plan.static_constants:
+                out[name] = Val(np.asarray(self.setup.static_values[name], self.dtype))
+            elif name in plan.param_names:
+                out[name] = Val(jnp.asarray(params[name], self.dtype))
+            else:
+                text = self.setup.constant_exprs[name]
+                out[name] = evaluate_expression(text.expr, ctx, where=text.at.describe())
+        return out
+
+    # --- initial state ---------------------------------------------------------------------
+    def _read_field_files(self) -> dict[str, np.ndarray]:
+        out = {}
+        for name, path in self.setup.field_files.items():
+            try:
+                out[name] = np.loadtxt(path, ndmin=2, dtype=np.float64)
+            except ValueError as err:
+                raise CaseError(f"field '{name}': '{path.name}' is not a table of numbers: "
+                                f"{err}") from None
+        return out
+
+    def _builtins(self, state: State | None = None, write_case=None) -> dict[str, Val]:
+        return builtin_symbols(
+            self.n, self.plan.dim, self.dtype, self.setup.gid,
+            alive=None if state is None else state.alive, write_case=write_case,
+            substeps=None if state is None else state.substeps,
+            all_steps=None if state is None else state.step)
+
+    def _init_all(self, params, key):
+        """All initial field and variable values: ({field: (N, *t)}, {variable: t})."""
+        plan, setup = self.plan, self.setup
+        consts = self.constants(params)
+        fields: dict[str, jax.Array] = {}
+        variables: dict[str, jax.Array] = {}
+        if self.n:
+            r = np.asarray(self.initial_values.get("r", setup.positions))
+            fields["r"] = jnp.asarray(r.reshape(self.n, -1)[:, 0] if plan.dim == 1 else r,
+                                      self.dtype)
+        ctx = SceneContext(self.registry, self.dtype, self.n or None, fields=fields,
+                           variables=variables, history={}, constants=consts,
+                           builtins=self._builtins(), key=jax.random.fold_in(key, 1))
+        for name, text in setup.variable_exprs.items():
+            ctx.per_particle = False
+            val = evaluate_expression(text.expr, ctx, where=text.at.describe())
+            if val.per_particle:
+                raise text.at.error(f"variable '{name}' gets a value per particle; variables are "
+                                    "global (declare it under fields, or reduce with fmax/fsum)")
+            variables[name] = jnp.asarray(self.initial_values.get(name, val.data), self.dtype)
+        for name, text in setup.field_exprs.items():
+            ctx.per_particle = True
+            val = evaluate_expression(text.expr, ctx, where=text.at.describe())
+            if name in self.initial_values:
+                fields[name] = jnp.asarray(self.initial_values[name], self.dtype)
+                continue
+            if name in self._file_data:
+                table = self._file_data[name]
+                numel = int(np.prod(val.tshape))
+                if table.shape != (self.n, numel):
+                    raise text.at.error(
+                        f"field '{name}' file holds {table.shape[0]} rows of {table.shape[1]} "
+                        f"numbers; expected {self.n} rows (one per particle) of {numel} (the "
+                        f"shape of its value, {describe_shape(val.tshape)})")
+                fields[name] = jnp.asarray(table.reshape((self.n,) + val.tshape), self.dtype)
+                continue
+            fields[name] = jnp.asarray(ctx.per_particle_data(val), self.dtype)
+        return fields, variables
+
+    def init(self, params: dict[str, Any] | None = None, key: jax.Array | None = None) -> State:
+        """The initial state (carried fields only; see :meth:`frozen` for the others)."""
+        params = self.default_params() if params is None else params
+        key = jax.random.key(self.plan.seed) if key is None else key
+        fields, variables = self._init_all(params, key)
+        carried = {k: fields[k] for k in self.carried}
+        history = {}
+        for name in self.plan.history:
+            history[name] = fields[name] if name in fields else variables[name]
+            if name in fields and name not in carried:
+                raise CaseError(f"'{name}' is read before its last assignment, but no "
+                                "equation assigns it")
+        alive = None
+        if self.plan.domain is not None and "cutoff" in self.plan.domain.boundary:
+            alive = jnp.ones((self.n,), bool)
+        state = State(fields=carried, variables=variables, history=history,
+                      time=jnp.zeros((), self.dtype), step=jnp.zeros((), jnp.int32),
+                      substeps=jnp.zeros((), jnp.int32),
+                      key=jax.random.fold_in(key, 2) if self.plan.random else None,
+                      alive=alive)
+        if self.interactions is not None:
+            state = self.interactions.attach(state, self.all_fields(params, state))
+        return state
+
+    def frozen(self, params: dict[str, Any]) -> dict[str, jax.Array]:
+        """Fields no equation writes (``r`` too if it never moves), computed from ``params``."""
+        if not self.frozen_names:
+            return {}
+        fields, _ = self._init_all(params, jax.random.key(self.plan.seed))
+        return {k: fields[k] for k in self.frozen_names}
+
+    def all_fields(self, params, state: State, frozen=None) -> dict[str, jax.Array]:
+        """Frozen and carried fields together."""
+        frozen = self.frozen(params) if frozen is None else frozen
+        return {**frozen, **state.fields}
+
+    # --- one step ---------------------------------------------------------------------------
+    def target_shape(self, eq) -> tuple[int, ...]:
+        if eq.target == "position":
+            return position_tshape(self.plan.dim)
+        if eq.target == "variable":
+            return self.plan.variable(eq.lhs).tshape
+        return self.plan.field(eq.lhs).tshape
+
+    def equations(self, params, state: State, frozen=None, write_case=None,
+                  constants=None) -> State:
+        """Solve every equation once, in order (Gauss-Seidel across, Jacobi within)."""
+        self.trace_count += 1
+        plan = self.plan
+        consts = self.constants(params) if constants is None else constants
+        frozen = self.frozen(params) if frozen is None else frozen
+        fields = {**frozen, **state.fields}
+        variables = dict(state.variables)
+        history = dict(state.history)
+        key = None
+        if state.key is not None:
+            key, step_key = jax.random.split(state.key)
+        ctx = SceneContext(self.registry, self.dtype, self.n or None, fields=fields,
+                           variables=variables, history=history, constants=consts,
+                           builtins=self._builtins(state, write_case),
+                           key=step_key if key is not None else None, alive=state.alive,
+                           interactions=self.interactions,
+                           symmetric={f.name: f.symmetric for f in plan.fields})
+        alive = state.alive
+        nbrs = state.neighbours
+        if self.interactions is not None:
+            ctx.interactions = self.interactions.begin(state, fields)
+        for eq in plan.equations:
+            per_particle = eq.target != "variable"
+            ctx.per_particle = per_particle
+            val = evaluate_expression(eq.rhs, ctx, where=eq.where)
+            want = self.target_shape(eq)
+            if val.tshape != want:
+                raise SFLShapeError(
+                    f"this gives {describe_shape(val.tshape)}, but '{eq.lhs}' is "
+                    f"{describe_shape(want)}", eq.rhs.text, eq.rhs.root.span[0],
+                    eq.rhs.root.span[1], where=eq.where)
+            if per_particle:
+                new = jnp.asarray(ctx.per_particle_data(val), self.dtype)
+                old = fields[eq.lhs]
+            else:
+                if val.per_particle:
+                    raise SFLArgumentError(
+                        f"'{eq.lhs}' is a variable (one value), but this gives a value per "
+                        "particle; reduce it with fmin, fmax, fsum or fmean", eq.rhs.text,
+                        eq.rhs.root.span[0], eq.rhs.root.span[1], where=eq.where)
+                new = jnp.asarray(val.data, self.dtype)
+                old = variables[eq.lhs]
+            mask = None
+            if eq.condition is not None:
+                cval = evaluate_expression(eq.condition, ctx, where=eq.where + " condition")
+                if not per_particle and cval.per_particle:
+                    raise SFLArgumentError(
+                        "the condition of a variable equation must be one value, not one per "
+                        "particle", eq.condition.text, 0, len(eq.condition.text), where=eq.where)
+                mask = _first(jnp.asarray(cval.data)) != 0
+            if per_particle and alive is not None:
+                mask = alive if mask is None else (mask & alive)
+            if mask is not None:
+                m = mask.reshape(mask.shape + (1,) * (new.ndim - mask.ndim))
+                new = jnp.where(m, new, old)
+            if eq.lhs in history:
+                if mask is not None:
+                    m = mask.reshape(mask.shape + (1,) * (old.ndim - mask.ndim))
+                    history[eq.lhs] = jnp.where(m, old, history[eq.lhs])
+                else:
+                    history[eq.lhs] = old
+            if eq.target == "position":
+                new, alive = self._restrict(new, alive)
+                ctx._alive = alive
+                ctx.builtins = self._builtins(state.replace(alive=alive), write_case)
+            if per_particle:
+                fields[eq.lhs] = new
+            else:
+                variables[eq.lhs] = new
+            if self.interactions is not None:
+                ctx.interactions = self.interactions.after_assign(ctx.interactions, eq, fields,
+                                                                   alive)
+        if self.interactions is not None:
+            nbrs = self.interactions.finish(ctx.interactions)
+        return state.replace(fields={k: fields[k] for k in state.fields}, variables=variables,
+                             history=history, key=key if key is not None else state.key,
+                             alive=alive, neighbours=nbrs)
+
+    def _restrict(self, r, alive):
+        """Keep positions inside the domain after ``r`` is assigned (wrap, reflect, cut off)."""
+        domain = self.plan.domain
+        if domain is None:
+            return r, alive
+        if all(k == "cutoff" for k in domain.boundary) and alive is None:
+            return r, alive
+        r2, alive2, _ = domain.wrap(r, alive if alive is not None else
+                                    jnp.ones((r.shape[0],), bool))
+        return r2, (alive2 if alive is not None else None)
+
+    def step(self, params, state: State, dt=None, write_case=None, frozen=None,
+             constants=None) -> State:
+        """One time step of length ``dt`` (default: the state's ``dt``).
+
+        ``dt`` overrides the step length for this step only (the run loop shortens the last
+        step of a frame this way): unless the equations assign ``dt``, the state's ``dt`` is
+        restored afterwards, as in the original.
+        """
+        dt_cur = state.variables["dt"]
+        dt_use = dt_cur if dt is None else jnp.asarray(dt, self.dtype)
+        wc = jnp.zeros((), self.dtype) if write_case is None else write_case
+        state = state.replace(variables={**state.variables, "dt": dt_use})
+        new = self.equations(params, state, frozen=frozen, write_case=wc, constants=constants)
+        dt_after = new.variables["dt"]
+        if self.plan.dt_mode == "fixed":
+            dt_after = dt_cur
+        else:
+            dt_after = jnp.where(dt_after == dt_use, dt_cur, dt_after) if dt is not None \
+                else dt_after
+        return new.replace(variables={**new.variables, "dt": dt_after},
+                           time=state.time + dt_use, step=state.step + 1,
+                           substeps=state.substeps + 1)

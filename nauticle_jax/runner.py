@@ -1,0 +1,282 @@
+"""The host loop: frames, output files, checkpoints, divergence reports, resume.
+
+Per frame the host does exactly one round trip: run the jitted frame, read its flags
+(finite? buffers overflowed?), write the frame's files and the checkpoint.
+"""
+
+from __future__ import annotations
+
+import time as wallclock
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import DivergenceError, ResumeError
+from .frames import FrameRunner, fixed_steps, output_times
+from .output import (H5_NAME, H5Store, SeriesWriter, key_from_array, key_to_array,
+                     read_checkpoint, scene_attrs, write_vtk)
+from .state import State
+
+
+@dataclass
+class FrameInfo:
+    """Progress of a run, after each frame (for progress bars and logs)."""
+
+    index: int
+    time: float
+    simulated_time: float
+    steps: int
+    total_steps: int
+    frame_seconds: float
+    elapsed: float
+
+
+@dataclass
+class RunResult:
+    """What a run produced."""
+
+    state: State
+    frames: int
+    steps: int
+    seconds: float
+    out_dir: Path | None
+    times: list[float] = field(default_factory=list)
+    series: list[list[np.ndarray]] = field(default_factory=list)
+
+
+def _host(tree):
+    return jax.tree_util.tree_map(np.asarray, jax.device_get(tree))
+
+
+def first_bad(state: State) -> tuple[str, int | None] | None:
+    """The first carried value that is not finite: (name, particle index or None)."""
+    alive = None if state.alive is None else np.asarray(state.alive)
+    for name, v in state.float_leaves().items():
+        arr = np.asarray(v)
+        bad = ~np.isfinite(arr)
+        if arr.ndim >= 1 and name in state.fields:
+            per = bad.reshape(arr.shape[0], -1).any(axis=1)
+            if alive is not None:
+                per &= alive
+            if per.any():
+                return name, int(np.argmax(per))
+        elif bad.any():
+            return name, None
+    return None
+
+
+class Runner:
+    """Runs a :class:`~nauticle_jax.scene.Scene` frame by frame, writing outputs."""
+
+    def __init__(self, scene, out_dir: str | Path | None, params=None, *, vtk: bool = True,
+                 hdf5: bool = True, progress: Callable[[FrameInfo], None] | None = None):
+        self.scene = scene
+        self.program = scene.program
+        self.plan = scene.plan
+        self.params = scene.params if params is None else params
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.vtk = vtk and self.out_dir is not None
+        self.hdf5 = hdf5 and self.out_dir is not None
+        self.progress = progress
+        self.store: H5Store | None = None
+        self.series: SeriesWriter | None = None
+
+    # --- files -----------------------------------------------------------------------------
+    def _frame_fields(self, state: State) -> dict[str, np.ndarray]:
+        fields = _host(self.program.all_fields(self.params, state))
+        printed = {f.name for f in self.plan.fields if f.printable}
+        out = {k: v for k, v in fields.items() if k in printed}
+        if "r" in fields:
+            out["r"] = fields["r"]
+        return out
+
+    def _vtk_name(self, index: int) -> Path:
+        return self.out_dir / f"step_{index:0{self.plan.file_name_digits}d}.vtk"
+
+    def _write_frame(self, index: int, state: State) -> None:
+        if self.out_dir is None:
+            return
+        fields = self._frame_fields(state)
+        variables = {k: np.asarray(v) for k, v in _host(state.variables).items()}
+        alive = None if state.alive is None else np.asarray(state.alive)
+        if self.vtk and self.plan.n:
+            vtk_fields = {"id": np.arange(self.plan.n, dtype=float),
+                          "gid": np.asarray(self.scene.setup.gid, dtype=float),
+                          **{k: v for k, v in fields.items() if k != "r"}}
+            write_vtk(self._vtk_name(index), fields["r"], vtk_fields,
+                      binary=self.plan.output_format == "binary", alive=alive)
+        if self.hdf5:
+            self.store.append_frame(index, float(state.time), int(state.step), fields, variables,
+                                    alive)
+
+    def _checkpoint(self, index: int, state: State) -> None:
+        if not self.hdf5:
+            return
+        st = _host(state.replace(neighbours=None, key=None))
+        payload = {"index": index, "time": np.asarray(st.time), "step": np.asarray(st.step),
+                   "substeps": np.asarray(st.substeps), "fields": st.fields,
+                   "variables": st.variables, "history": st.history,
+                   "key": key_to_array(state.key), "alive": st.alive,
+                   "params": {k: np.asarray(v) for k, v in _host(self.params).items()}}
+        self.store.save_checkpoint(payload)
+
+    def _open(self, resume: bool) -> tuple[State, int]:
+        """Initial state and frame index (from the scene, or the checkpoint when resuming)."""
+        plan = self.plan
+        if self.out_dir is None:
+            return self.scene.state, plan.file_start
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        h5 = self.out_dir / H5_NAME
+        if resume:
+            if not h5.is_file():
+                raise ResumeError(f"cannot resume: {h5} does not exist (was the run started with "
+                                  f"-o {self.out_dir}?)")
+            payload, attrs = read_checkpoint(h5)
+            state = self.restore(payload)
+            self.store = H5Store(h5, "a")
+            self.store.truncate_after(int(payload["index"]))
+            self.series = SeriesWriter(self.out_dir, [o.file for o in plan.outputs], append=True)
+            return state, int(payload["index"])
+        if self.hdf5:
+            self.store = H5Store(h5, "w")
+            from . import __version__
+            self.store.write_header(
+                scene_attrs(self.scene.case, plan, self.scene.setup, plan.dtype, __version__),
+                np.arange(plan.n) if plan.n else None, self.scene.setup.gid)
+        self.series = SeriesWriter(self.out_dir, [o.file for o in plan.outputs])
+        return self.scene.state, plan.file_start
+
+    def restore(self, payload: dict[str, Any]) -> State:
+        """A State from a checkpoint payload, checked against this scene."""
+        template = self.scene.state
+        def check(kind, stored, wanted):
+            for k, v in wanted.items():
+                if k not in stored:
+                    raise ResumeError(f"the checkpoint has no {kind} '{k}': the scene changed "
+                                      "too much to resume (start a new run)")
+                if np.shape(stored[k]) != tuple(v.shape):
+                    raise ResumeError(f"{kind} '{k}' has shape {np.shape(stored[k])} in the "
+                                      f"checkpoint but {tuple(v.shape)} in the scene")
+        for kind, key in (("field", "fields"), ("variable", "variables"), ("history", "history")):
+            check(kind, payload.get(key, {}), getattr(template, key))
+        dtype = self.program.dtype
+        state = template.replace(
+            fields={k: jnp.asarray(payload["fields"][k], dtype) for k in template.fields},
+            variables={k: jnp.asarray(payload["variables"][k], dtype) for k in template.variables},
+            history={k: jnp.asarray(payload["history"][k], dtype) for k in template.history},
+            time=jnp.asarray(payload["time"], dtype), step=jnp.asarray(payload["step"], jnp.int32),
+            substeps=jnp.asarray(payload["substeps"], jnp.int32),
+            key=key_from_array(payload.get("key")) if template.key is not None else None,
+            alive=(jnp.asarray(payload["alive"], bool) if template.alive is not None else None))
+        if self.program.interactions is not None:
+            state = self.program.interactions.attach(
+                state, self.program.all_fields(self.params, state))
+        return state
+
+    # --- the loop ---------------------------------------------------------------------------
+    def _frame_runner(self, t0: float, times: list[float]) -> FrameRunner:
+        if self.plan.dt_mode == "fixed" and times:
+            starts = [t0] + times[:-1]
+            counts = [len(fixed_steps(a, b, self.plan.dt)) for a, b in zip(starts, times)]
+            return FrameRunner(self.program, max(counts), padded=len(set(counts)) > 1)
+        return FrameRunner(self.program)
+
+    def diagnose(self, start: State, t_start: float, t_end: float) -> tuple:
+        """Replay a frame step by step to find the first non-finite value."""
+        prog = self.program
+        step = jax.jit(lambda p, s, dt, wc: prog.step(p, s, dt, wc))
+        state = start
+        t = t_start
+        dts = fixed_steps(t_start, t_end, self.plan.dt) if self.plan.dt_mode == "fixed" else None
+        k = 0
+        while t < t_end and k < 10_000_000:
+            if dts is not None:
+                if k >= len(dts):
+                    break
+                dt, last = float(dts[k]), k == len(dts) - 1
+            else:
+                dt_cur = float(state.variables["dt"])
+                if not np.isfinite(dt_cur) or dt_cur <= 0:
+                    return int(state.step), float(state.time), "dt", None, \
+                        f"the time step became {dt_cur:g}"
+                to_next = t_end - t
+                last = dt_cur >= to_next - dt_cur / 1e4
+                dt = to_next if last else dt_cur
+            state = step(self.params, state, jnp.asarray(dt, prog.dtype),
+                         jnp.asarray(float(last), prog.dtype))
+            t = t_end if last else t + dt
+            k += 1
+            bad = first_bad(state)
+            if bad is not None:
+                return int(state.step), float(state.time), bad[0], bad[1], ""
+            if last:
+                break
+        return None
+
+    def run(self, resume: bool = False, max_frames: int | None = None) -> RunResult:
+        """Run to ``simulated_time`` (or ``max_frames`` frames), writing every frame."""
+        plan, prog = self.plan, self.program
+        started = wallclock.perf_counter()
+        state, index = self._open(resume)
+        t = float(state.time)
+        if not resume:
+            self._write_frame(index, state)
+            self._checkpoint(index, state)
+        times = output_times(plan.simulated_time, plan.print_interval, start=t)
+        if max_frames is not None:
+            times = times[:max_frames]
+        runner = self._frame_runner(t, times)
+        result = RunResult(state, 0, 0, 0.0, self.out_dir)
+        total_steps = 0
+        try:
+            for t_end in times:
+                tick = wallclock.perf_counter()
+                res = runner.run_frame(self.params, state, t, t_end)
+                while res.overflow:
+                    state = prog.interactions.reallocate(state, prog.all_fields(self.params,
+                                                                               state))
+                    runner = self._frame_runner(t, [x for x in times if x >= t_end])
+                    res = runner.run_frame(self.params, state, t, t_end)
+                if not res.finite:
+                    self._diverged(state, t, t_end, res)
+                state = res.state
+                index += 1
+                total_steps += res.steps
+                result.times.append(t_end)
+                if self.series is not None:
+                    self.series.write(res.records)
+                else:
+                    result.series.append(res.records)
+                self._write_frame(index, state)
+                self._checkpoint(index, state)
+                t = t_end
+                result.frames += 1
+                if self.progress is not None:
+                    now = wallclock.perf_counter()
+                    self.progress(FrameInfo(index, t, plan.simulated_time, res.steps, total_steps,
+                                            now - tick, now - started))
+                if plan.run_condition is not None and not self.scene.evaluate_global(
+                        plan.run_condition, state, self.params):
+                    break
+        finally:
+            if self.store is not None:
+                self.store.close()
+        result.state, result.steps = state, total_steps
+        result.seconds = wallclock.perf_counter() - started
+        return result
+
+    def _diverged(self, start: State, t_start: float, t_end: float, res) -> None:
+        found = self.diagnose(start, t_start, t_end)
+        saved = str(self.out_dir / H5_NAME) if self.hdf5 else None
+        if found is not None:
+            step, time, name, particle, detail = found
+            raise DivergenceError(step, time, name, particle, detail, saved=saved)
+        bad = first_bad(res.state)
+        name, particle = bad if bad is not None else ("dt", None)
+        raise DivergenceError(None, None, name, particle,
+                              f"somewhere between t = {t_start:.6g} and t = {t_end:.6g} (the "
+                              "step-by-step replay did not reproduce it)", saved=saved)

@@ -1,0 +1,213 @@
+"""The Python API: :func:`load` a scene file into a :class:`Scene` you can step, run or transform.
+
+>>> scene = load("cases/exponential_decay.yaml")              # doctest: +SKIP
+>>> state = scene.step(scene.params, scene.state)             # one pure step
+>>> result = scene.run("out")                                 # frames, VTK, HDF5
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sfl import SFLError, parse
+from sfl.errors import did_you_mean
+from sfl.evaluator import evaluate_expression
+from sfl.registry import Registry, default_registry
+
+from .case import Case, Definition, Located, Text, load_case
+from .context import SceneContext
+from .errors import CaseError
+from .output import read_h5_frame, read_vtk
+from .plan import Plan, Setup, make_plan
+from .program import Program
+from .runner import FrameInfo, Runner, RunResult
+from .state import State
+
+PRECISIONS = {"single": "float32", "double": "float64"}
+
+
+def set_precision(precision: str) -> str:
+    """The dtype name for ``"single"``/``"double"``; double switches on JAX's x64 mode."""
+    if precision not in PRECISIONS:
+        raise CaseError(f"precision must be 'single' or 'double', not {precision!r}")
+    if precision == "double" and not jax.config.read("jax_enable_x64"):
+        jax.config.update("jax_enable_x64", True)
+    return PRECISIONS[precision]
+
+
+def _override_text(name: str, value: Any) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "1" if value else "0"
+    if isinstance(value, (int, float, np.number)):
+        return repr(float(value))
+    if isinstance(value, str):
+        return value
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 1:
+        return "|".join(repr(float(x)) for x in arr)
+    if arr.ndim == 2:
+        return "|".join(";".join(repr(float(x)) for x in row) for row in arr)
+    raise CaseError(f"--set {name}: cannot use a value of shape {arr.shape}")
+
+
+def apply_overrides(case: Case, overrides: dict[str, Any] | None) -> Case:
+    """The case with constants, variables or parameter_space entries replaced (``--set``)."""
+    if not overrides:
+        return case
+    constants, variables, params = list(case.constants), list(case.variables), dict(case.parameters)
+    names = [c.name for c in constants] + [v.name for v in variables] + list(params)
+    for name, value in overrides.items():
+        text = _override_text(name, value)
+        at = Located("--set", None, f"{name}={text}")
+        try:
+            new = Text(parse(text), at)
+        except SFLError as err:
+            raise err.located(f"--set {name}") from None
+        for group in (constants, variables):
+            for i, d in enumerate(group):
+                if d.name == name:
+                    group[i] = Definition(name, new, d.at)
+                    break
+            else:
+                continue
+            break
+        else:
+            if name in params:
+                params[name] = new
+            elif name == "dt":
+                variables.insert(0, Definition("dt", new, at))
+            else:
+                raise CaseError(f"--set {name}: no constant, variable or parameter_space entry "
+                                f"is called '{name}'{did_you_mean(name, names)}")
+    return replace(case, constants=tuple(constants), variables=tuple(variables), parameters=params)
+
+
+def _hot_start(case: Case, plan: Plan, setup: Setup) -> tuple[Plan, Setup, dict, float, list]:
+    """Particle values (and, from HDF5, variables and time) from ``initial_condition``."""
+    ic = case.initial_condition
+    notes = []
+    dim = plan.dim
+    if dim is None:
+        raise ic.at.error("a hot start needs a particle_system with a domain")
+    if ic.file.suffix.lower() == ".vtk":
+        data = read_vtk(ic.file, dim)
+        variables, t0 = {}, 0.0
+        notes.append("hot start from VTK: particle fields restored; variables start from the "
+                     "scene's values and time from 0 (use an .h5 file to restore them too)")
+    else:
+        frame = read_h5_frame(ic.file, ic.frame)
+        data, variables, t0 = frame["fields"], frame["variables"], frame["time"]
+    if "r" not in data:
+        raise ic.at.error(f"'{ic.file.name}' holds no particle positions 'r'")
+    r = np.asarray(data["r"], dtype=np.float64).reshape(len(data["r"]), -1)
+    if r.shape[1] != dim:
+        raise ic.at.error(f"'{ic.file.name}' holds {r.shape[1]}-D positions; the scene is {dim}-D")
+    values = {"r": r}
+    for f in plan.fields:
+        if f.name in data:
+            values[f.name] = np.asarray(data[f.name])
+        else:
+            notes.append(f"hot start: '{f.name}' is not in the file; it starts from its scene value")
+    for name, v in variables.items():
+        if plan.variable(name) is not None:
+            values[name] = np.asarray(v)
+    gid = np.asarray(data.get("gid", np.zeros(len(r))))
+    if case.grids:
+        notes.append("hot start: the grid blocks are not used (particles come from the file)")
+    plan = replace(plan, n=len(r), notes=plan.notes + tuple(notes))
+    setup.positions, setup.gid = values["r"], gid
+    return plan, setup, values, t0, notes
+
+
+class Scene:
+    """A loaded scene: its Case, Plan, compiled Program, initial ``params`` and ``state``.
+
+    ``params`` holds the scene's non-static constants as array leaves: change, sweep (vmap)
+    or differentiate them. ``step(params, state)`` is pure and jittable.
+    """
+
+    def __init__(self, case: Case, precision: str = "double", registry: Registry | None = None,
+                 interactions_factory=None):
+        self.case = case
+        self.precision = precision
+        self.registry = registry or default_registry()
+        dtype = set_precision(precision)
+        plan, setup = make_plan(case, self.registry, dtype)
+        initial_values, t0 = {}, 0.0
+        if case.initial_condition is not None:
+            plan, setup, initial_values, t0, _ = _hot_start(case, plan, setup)
+        if interactions_factory is None and plan.needs_neighbours:
+            from .interactions import Interactions
+            interactions_factory = Interactions
+        self.setup = setup
+        self.program = Program(plan, setup, self.registry, initial_values, interactions_factory)
+        self.plan = self.program.plan
+        self.params: dict[str, jax.Array] = self.program.default_params()
+        state = self.program.init(self.params)
+        self.state: State = state.replace(time=jnp.asarray(t0, self.program.dtype))
+
+    # --- pure functions ---------------------------------------------------------------------
+    def step(self, params: dict[str, Any], state: State) -> State:
+        """One time step with the state's ``dt``: a pure function of (params, state)."""
+        return self.program.step(params, state)
+
+    def init(self, params: dict[str, Any] | None = None) -> State:
+        """The initial state for other ``params`` (initial values may depend on constants)."""
+        return self.program.init(self.params if params is None else params)
+
+    def fields(self, state: State, params: dict[str, Any] | None = None) -> dict[str, jax.Array]:
+        """Every field of ``state`` (frozen ones recomputed from ``params``)."""
+        return self.program.all_fields(self.params if params is None else params, state)
+
+    def evaluate_global(self, expr, state: State, params=None):
+        """Evaluate an SFL expression (text or parsed) to one value on ``state``."""
+        if isinstance(expr, str):
+            expr = parse(expr)
+        params = self.params if params is None else params
+        prog = self.program
+        ctx = SceneContext(prog.registry, prog.dtype, prog.n or None,
+                           fields=prog.all_fields(params, state), variables=dict(state.variables),
+                           history=dict(state.history), constants=prog.constants(params),
+                           builtins=prog._builtins(state), alive=state.alive,
+                           interactions=None if prog.interactions is None else
+                           prog.interactions.begin(state, prog.all_fields(params, state)))
+        val = evaluate_expression(expr, ctx)
+        return val.data
+
+    # --- running ----------------------------------------------------------------------------
+    def run(self, out_dir: str | Path | None = None, *, params: dict[str, Any] | None = None,
+            resume: bool = False, vtk: bool = True, hdf5: bool = True,
+            progress: Callable[[FrameInfo], None] | None = None,
+            max_frames: int | None = None) -> RunResult:
+        """Run to ``simulated_time``; with ``out_dir``, write VTK frames, ``scene.h5`` and series.
+
+        Raises :class:`~nauticle_jax.errors.DivergenceError` if a value becomes NaN/Inf
+        (frames written so far are kept and the checkpoint holds the last good state).
+        """
+        runner = Runner(self, out_dir, params, vtk=vtk, hdf5=hdf5, progress=progress)
+        return runner.run(resume=resume, max_frames=max_frames)
+
+    def check(self) -> None:
+        """Trace one step abstractly: every shape and symbol error surfaces, nothing runs."""
+        jax.eval_shape(lambda p, s: self.program.step(p, s), self.params, self.state)
+        for o in self.plan.outputs:
+            jax.eval_shape(lambda s: self.evaluate_global(o.data, s), self.state)
+
+
+def load(path: str | Path, overrides: dict[str, Any] | None = None,
+         precision: str = "double") -> Scene:
+    """Load, validate and compile a scene file.
+
+    ``overrides`` replaces constants, variables or ``parameter_space`` entries, like
+    ``nauticle run --set NAME=VALUE`` (values may be numbers, arrays or SFL text).
+    ``precision`` is ``"double"`` (float64; switches on JAX x64) or ``"single"`` (float32).
+    """
+    case = load_case(path)
+    case = apply_overrides(case, overrides)
+    return Scene(case, precision)

@@ -1,0 +1,516 @@
+"""Neighbour lists and boundaries against a brute-force all-pairs oracle.
+
+The oracle (numpy) enumerates every periodic image (shift by -L, 0, +L on periodic axes) and
+every mirror image (each choice of symmetric axes and walls, corners included) of every alive
+particle and keeps the (i, source j, mirror pattern) triples with distance < radius. The
+neighbour list, filtered with ``dist < radius`` from ``pair_geometry``, must give exactly that set
+(no duplicates), with the same pair vectors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from nauticle_jax.domain import BOUNDARY_KINDS, Domain
+from nauticle_jax.neighbours import (
+    NeighbourList,
+    NeighbourSpec,
+    allocate,
+    extended_positions,
+    gather,
+    mirror_patterns,
+    pair_geometry,
+    update,
+)
+
+pair_geometry_jit = jax.jit(pair_geometry, static_argnums=0)
+update_jit = jax.jit(update, static_argnums=0)
+
+
+# ------------------------------------------------------------------------------------ oracle
+def oracle_pairs(domain: Domain, r, radius, alive=None):
+    """{(i, j, code): r_ji} for all alive i, alive j and images with |r_ji| < radius.
+
+    ``code`` is a per-axis tuple: 0 = not mirrored, -1 = mirrored about lower, +1 = about upper.
+    """
+    r = np.asarray(r, np.float64)
+    n, d = r.shape
+    alive = np.ones(n, bool) if alive is None else np.asarray(alive, bool)
+    lo, hi, length = map(np.asarray, (domain.lower, domain.upper, domain.length))
+    codes = list(itertools.product(*[(0, -1, 1) if b == "symmetric" else (0,) for b in domain.boundary]))
+    shifts = list(itertools.product(*[(-1, 0, 1) if b == "periodic" else (0,) for b in domain.boundary]))
+    live = alive[:, None] & alive[None, :]
+    out = {}
+    for code in codes:
+        y = r.copy()
+        for a, c in enumerate(code):
+            if c < 0:
+                y[:, a] = 2 * lo[a] - y[:, a]
+            elif c > 0:
+                y[:, a] = 2 * hi[a] - y[:, a]
+        for shift in shifts:
+            yy = y + np.asarray(shift) * length
+            diff = yy[None, :, :] - r[:, None, :]  # (i, j, d): x_j - x_i
+            ok = (np.sqrt(np.sum(diff**2, axis=-1)) < radius) & live
+            if not any(code):
+                ok &= ~np.eye(n, dtype=bool)
+            for i, j in zip(*np.nonzero(ok)):
+                key = (int(i), int(j), code)
+                assert key not in out, f"oracle found {key} twice (box too small for the radius)"
+                out[key] = diff[i, j]
+    return out
+
+
+def ghost_codes(nl: NeighbourList, domain: Domain):
+    """Per ghost slot, the mirror pattern code decoded from ghost_sign and ghost_offset."""
+    sign = np.asarray(nl.ghost_sign)
+    off = np.asarray(nl.ghost_offset)
+    lo2 = 2 * np.asarray(domain.lower)
+    codes = np.where(sign > 0, 0, np.where(np.isclose(off, lo2[None, :]), -1, 1))
+    return [tuple(int(c) for c in row) for row in codes]
+
+
+def list_pairs(spec: NeighbourSpec, nl: NeighbourList, r):
+    """{(i, j, code): r_ji} from the neighbour list, filtered with dist < radius (no duplicates)."""
+    r_ji, dist, mask = (np.asarray(a) for a in pair_geometry_jit(spec, nl, jnp.asarray(r)))
+    idx = np.asarray(nl.idx)
+    n = idx.shape[0]
+    src = np.asarray(nl.ghost_src)
+    gcodes = ghost_codes(nl, spec.domain)
+    zero = (0,) * spec.domain.dim
+    out = {}
+    for i, k in zip(*np.nonzero(mask & (dist < spec.radius))):
+        j = int(idx[i, k])
+        key = (int(i), j, zero) if j < n else (int(i), int(src[j - n]), gcodes[j - n])
+        assert key not in out, f"neighbour list holds {key} twice"
+        out[key] = r_ji[i, k]
+    return out
+
+
+AMBIGUOUS = 1e-9  # pairs this close to the radius may fall either side under rounding
+
+
+def assert_matches_oracle(spec, nl, r, alive=None, atol=1e-9):
+    assert not bool(nl.did_overflow)
+    expected = oracle_pairs(spec.domain, r, spec.radius, alive)
+    got = list_pairs(spec, nl, r)
+    near = set(oracle_pairs(spec.domain, r, spec.radius + AMBIGUOUS, alive)) - set(
+        oracle_pairs(spec.domain, r, spec.radius - AMBIGUOUS, alive)
+    )
+    expected = {k: v for k, v in expected.items() if k not in near}
+    got = {k: v for k, v in got.items() if k not in near}
+    missing = sorted(set(expected) - set(got))[:5]
+    extra = sorted(set(got) - set(expected))[:5]
+    assert not missing and not extra, f"missing {missing}, extra {extra}"
+    keys = sorted(expected)
+    np.testing.assert_allclose(
+        np.array([got[k] for k in keys]).reshape(-1), np.array([expected[k] for k in keys]).reshape(-1), atol=atol
+    )
+    return expected
+
+
+# ------------------------------------------------------------------------------------ scenes
+CONFIGS = {
+    # name: (lower, upper, boundary, radius, skin, n_random, lattice dx)
+    "1d-periodic": ((0.0,), (2.0,), ("periodic",), 0.2, 0.05, 40, 0.07),
+    "1d-symmetric": ((-1.0,), (1.0,), ("symmetric",), 0.2, 0.05, 40, 0.07),
+    "1d-cutoff": ((0.0,), (2.0,), ("cutoff",), 0.2, 0.05, 40, 0.07),
+    "2d-periodic": ((-0.5, 0.0), (1.0, 1.2), ("periodic", "periodic"), 0.2, 0.05, 120, 0.08),
+    "2d-symmetric": ((-0.5, 0.0), (1.0, 1.2), ("symmetric", "symmetric"), 0.2, 0.05, 120, 0.08),
+    "2d-cutoff": ((-0.5, 0.0), (1.0, 1.2), ("cutoff", "cutoff"), 0.2, 0.05, 120, 0.08),
+    "2d-periodic|symmetric": ((-0.5, 0.0), (1.0, 1.2), ("periodic", "symmetric"), 0.2, 0.05, 120, 0.08),
+    "2d-symmetric|cutoff": ((-0.5, 0.0), (1.0, 1.2), ("symmetric", "cutoff"), 0.2, 0.05, 120, 0.08),
+    # 0.6 < 3 cells of 0.25: jax-md falls back to all-pairs candidates
+    "2d-allpairs-periodic|symmetric": ((0.0, 0.0), (0.6, 0.6), ("periodic", "symmetric"), 0.2, 0.05, 60, 0.08),
+    "3d-symmetric|cutoff|periodic": (
+        (0.1, -0.2, 0.0), (1.1, 0.8, 0.9), ("symmetric", "cutoff", "periodic"), 0.22, 0.04, 150, 0.15),
+    "3d-symmetric": ((0.1, -0.2, 0.0), (1.1, 0.8, 0.9), ("symmetric",) * 3, 0.22, 0.04, 150, 0.15),
+    "3d-periodic": ((0.1, -0.2, 0.0), (1.1, 0.8, 0.9), ("periodic",) * 3, 0.22, 0.04, 150, 0.15),
+}
+
+
+def make_spec(name, capacity_multiplier=1.25):
+    lower, upper, boundary, radius, skin, _, _ = CONFIGS[name]
+    return NeighbourSpec(Domain(lower, upper, boundary), radius, skin, capacity_multiplier)
+
+
+def random_positions(name, seed=0):
+    """Uniform points plus one point near every corner (within 0.6*radius of each wall)."""
+    lower, upper, _, radius, _, n, _ = CONFIGS[name]
+    rng = np.random.default_rng(seed)
+    lo, hi = np.asarray(lower), np.asarray(upper)
+    pts = [rng.uniform(lo, hi, (n, lo.size))]
+    for corner in itertools.product((0, 1), repeat=lo.size):
+        c = np.where(np.asarray(corner) == 0, lo, hi)
+        inward = np.where(np.asarray(corner) == 0, 1.0, -1.0)
+        pts.append((c + inward * rng.uniform(0.05, 0.6, lo.size) * radius)[None, :])
+    return np.concatenate(pts)
+
+
+def lattice_positions(name, dx=None, lower=None, upper=None):
+    """Cell-centred lattice lower + (k + 1/2) dx filling the box (half a spacing from walls)."""
+    cfg = CONFIGS[name]
+    lo = np.asarray(cfg[0] if lower is None else lower)
+    hi = np.asarray(cfg[1] if upper is None else upper)
+    dx = cfg[6] if dx is None else dx
+    axes = [lo[a] + (np.arange(int(np.floor((hi[a] - lo[a]) / dx + 1e-9))) + 0.5) * dx for a in range(lo.size)]
+    grid = np.meshgrid(*axes, indexing="ij")
+    return np.stack([g.reshape(-1) for g in grid], axis=1)
+
+
+# ------------------------------------------------------------------------------------ 1. oracle
+@pytest.mark.parametrize("kind", ["random", "lattice"])
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_matches_oracle(name, kind):
+    spec = make_spec(name)
+    r = random_positions(name) if kind == "random" else lattice_positions(name)
+    nl = allocate(spec, r)
+    n = r.shape[0]
+    patterns = mirror_patterns(spec.domain)
+    assert nl.idx.dtype == jnp.int32 and nl.ghost_src.dtype == jnp.int32
+    assert nl.idx.shape[0] == n and nl.ghost_sign.shape == (nl.ghost_capacity, spec.domain.dim)
+    if not patterns:
+        assert nl.ghost_capacity == 0
+    assert int(nl.ghost_count) <= nl.ghost_capacity
+    # the sentinel is N + G, every other entry a real index or a used ghost slot
+    idx = np.asarray(nl.idx)
+    assert idx.min() >= 0 and idx.max() <= n + nl.ghost_capacity
+    used = np.asarray(nl.ghost_src) < n
+    assert used.sum() == int(nl.ghost_count)
+    ghost_refs = idx[(idx >= n) & (idx < n + nl.ghost_capacity)] - n
+    assert used[ghost_refs].all()
+    expected = assert_matches_oracle(spec, nl, r)
+    assert len(expected) > 0
+    if patterns:  # the scene really exercises mirrors, corners included
+        mirrored_axes = [sum(c != 0 for c in key[2]) for key in expected]
+        assert max(mirrored_axes) == min(spec.domain.dim, sum(spec.domain.symmetric_axes))
+
+
+def test_ghost_positions_are_mirrors():
+    spec = make_spec("3d-symmetric")
+    r = random_positions("3d-symmetric", seed=3)
+    nl = allocate(spec, r)
+    x_ext = np.asarray(extended_positions(spec, nl, jnp.asarray(r)))
+    n, g = r.shape[0], nl.ghost_capacity
+    assert x_ext.shape == (n + g + 1, 3)
+    np.testing.assert_array_equal(x_ext[:n], r)
+    src = np.asarray(nl.ghost_src)
+    codes = ghost_codes(nl, spec.domain)
+    lo, hi = np.asarray(spec.domain.lower), np.asarray(spec.domain.upper)
+    for slot in np.nonzero(src < n)[0]:
+        x = r[src[slot]].copy()
+        for a, c in enumerate(codes[slot]):
+            if c:
+                x[a] = 2 * (lo[a] if c < 0 else hi[a]) - x[a]
+                assert abs(r[src[slot], a] - (lo[a] if c < 0 else hi[a])) < spec.reach  # near that wall
+        np.testing.assert_allclose(x_ext[n + slot], x, atol=1e-12)
+    # every near-wall particle got one slot per pattern: 26 patterns in 3-D
+    assert len(mirror_patterns(spec.domain)) == 26
+    assert int(nl.ghost_count) == sum(
+        int(all((r[p, a] - lo[a] < spec.reach) if c < 0 else (hi[a] - r[p, a] < spec.reach) for a, c in enumerate(code) if c))
+        for code in mirror_patterns(spec.domain)
+        for p in range(n)
+    )
+
+
+# ------------------------------------------------------------------------------------ 2. skin
+@pytest.mark.parametrize("name", ["2d-periodic|symmetric", "3d-symmetric|cutoff|periodic"])
+def test_updates_in_scan_follow_oracle(name):
+    spec = make_spec(name, capacity_multiplier=2.0)
+    dom = spec.domain
+    r0 = random_positions(name, seed=1)
+    n, d = r0.shape
+    rng = np.random.default_rng(7)
+    big = [False, False, True, False, False, True, False]
+    steps = []
+    for is_big in big:
+        u = rng.normal(size=(n, d))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        steps.append(u * (1.5 if is_big else 0.2) * spec.skin)
+    steps = jnp.asarray(np.stack(steps))
+    nl0 = allocate(spec, r0)
+
+    @jax.jit
+    def run(r, alive, nl, steps):
+        def body(carry, dr):
+            r, alive, nl, jumps = carry
+            r, alive, jump = dom.wrap(r + dr, alive)
+            nl = update(spec, nl, r, alive)
+            return (r, alive, nl, jumps + jump), (r, alive, nl)
+
+        carry = (r, alive, nl, jnp.zeros_like(r, dtype=jnp.int32))
+        return jax.lax.scan(body, carry, steps)
+
+    (_, _, _, jumps), (rs, alives, nls) = run(jnp.asarray(r0), jnp.ones(n, bool), nl0, steps)
+    assert not bool(jnp.any(nls.did_overflow))
+    prev_ref, prev_alive = np.asarray(nl0.reference), np.ones(n, bool)
+    n_checked = 0
+    for t in range(len(big)):
+        nl_t = jax.tree_util.tree_map(lambda x, t=t: x[t], nls)
+        r_t, alive_t = np.asarray(rs[t]), np.asarray(alives[t])
+        rebuilt = not np.array_equal(np.asarray(nl_t.reference), prev_ref)
+        assert rebuilt == (big[t] or not np.array_equal(alive_t, prev_alive)), t
+        if rebuilt:
+            np.testing.assert_array_equal(np.asarray(nl_t.reference), r_t)
+        prev_ref, prev_alive = np.asarray(nl_t.reference), alive_t
+        n_checked += len(assert_matches_oracle(spec, nl_t, r_t, alive_t))
+    assert n_checked > 0
+    # periodic jumps reconstruct the unwrapped trajectory on periodic axes
+    per = np.asarray(dom.periodic_axes)
+    unwrapped = np.asarray(rs[-1]) + np.asarray(jumps) * np.asarray(dom.length)
+    free = r0 + np.asarray(steps).sum(axis=0)
+    alive_end = np.asarray(alives[-1])
+    np.testing.assert_allclose(unwrapped[alive_end][:, per], free[alive_end][:, per], atol=1e-12)
+
+
+# ------------------------------------------------------------------------------------ 3. gather
+@pytest.mark.parametrize("name", ["2d-symmetric", "2d-periodic|symmetric", "3d-symmetric"])
+def test_gather_applies_mirror_transforms(name):
+    spec = make_spec(name)
+    r = random_positions(name, seed=2)
+    n, d = r.shape
+    nl = allocate(spec, r)
+    rng = np.random.default_rng(5)
+    scalar = rng.normal(size=n)
+    vector = rng.normal(size=(n, d))
+    matrix = rng.normal(size=(n, d, d))
+    g = jax.jit(gather, static_argnames="parity")
+    got_s, got_sp = np.asarray(g(nl, scalar)), np.asarray(g(nl, scalar, parity=True))
+    got_v, got_vp = np.asarray(g(nl, vector)), np.asarray(g(nl, vector, parity=True))
+    got_m = np.asarray(g(nl, matrix))
+    assert got_v.shape == (n, nl.capacity, d) and got_m.shape == (n, nl.capacity, d, d)
+    idx = np.asarray(nl.idx)
+    src = np.asarray(nl.ghost_src)
+    codes = ghost_codes(nl, spec.domain)
+    n_ghost_entries, max_axes = 0, 0
+    for i, k in itertools.product(range(n), range(nl.capacity)):
+        j = idx[i, k]
+        if j == nl.sentinel:
+            for arr in (got_s, got_sp, got_v, got_vp, got_m):
+                assert not np.any(arr[i, k])
+            continue
+        code = (0,) * d if j < n else codes[j - n]
+        jj = j if j < n else src[j - n]
+        s = np.array([-1.0 if c else 1.0 for c in code])
+        par = np.prod(s)
+        n_ghost_entries += j >= n
+        max_axes = max(max_axes, int(np.sum(s < 0)))
+        np.testing.assert_allclose(got_s[i, k], scalar[jj])
+        np.testing.assert_allclose(got_sp[i, k], par * scalar[jj])
+        np.testing.assert_allclose(got_v[i, k], s * vector[jj])
+        np.testing.assert_allclose(got_vp[i, k], par * s * vector[jj])
+        np.testing.assert_allclose(got_m[i, k], np.outer(s, s) * matrix[jj])
+    assert n_ghost_entries > 0
+    assert max_axes == sum(spec.domain.symmetric_axes)  # corner ghosts were checked
+    # a ghost across the lower wall of axis 0 flips the normal velocity component only
+    sel = [(i, k) for i, k in zip(*np.nonzero(idx >= n)) if idx[i, k] < nl.sentinel and codes[idx[i, k] - n][0] == -1]
+    assert sel
+    i, k = sel[0]
+    jj = src[idx[i, k] - n]
+    assert got_v[i, k, 0] == -vector[jj, 0]
+
+
+# ------------------------------------------------------------------------------------ 4. overflow
+def test_overflow_of_neighbour_columns_then_reallocate():
+    name = "2d-periodic|symmetric"
+    spec = NeighbourSpec(Domain((0.0, 0.0), (1.0, 1.0), ("periodic", "symmetric")), 0.12, 0.03)
+    r = lattice_positions(name, dx=0.1, lower=(0.0, 0.0), upper=(1.0, 1.0))  # 4 neighbours each
+    nl = allocate(spec, r)
+    assert_matches_oracle(spec, nl, r)
+    k_sparse = nl.capacity
+    dense = 0.5 + 0.5 * (r - 0.5)  # spacing 0.05: each row needs ~3x more columns
+    nl2 = update_jit(spec, nl, jnp.asarray(dense))
+    assert bool(nl2.did_overflow)
+    nl3 = update_jit(spec, nl2, jnp.asarray(r))  # harmless positions: the flag is sticky
+    assert bool(nl3.did_overflow)
+    nl4 = allocate(spec, dense)
+    assert not bool(nl4.did_overflow) and nl4.capacity > k_sparse
+    expected = assert_matches_oracle(spec, nl4, dense)
+    counts = np.bincount([key[0] for key in expected], minlength=r.shape[0])
+    assert counts.max() > k_sparse
+
+
+def test_overflow_of_ghost_slots_then_reallocate():
+    spec = NeighbourSpec(Domain((0.0, 0.0), (1.0, 1.0), ("symmetric", "symmetric")), 0.12, 0.03)
+    cluster = np.stack(np.meshgrid([0.4, 0.5, 0.6], [0.4, 0.5, 0.6], indexing="ij"), -1).reshape(-1, 2)
+    nl = allocate(spec, cluster)
+    assert nl.ghost_capacity == 0 and int(nl.ghost_count) == 0
+    assert_matches_oracle(spec, nl, cluster)
+    corner = cluster - 0.35  # now at 0.05 .. 0.25: near both walls of the corner
+    nl2 = update_jit(spec, nl, jnp.asarray(corner))
+    assert bool(nl2.did_overflow)
+    assert int(nl2.ghost_count) > nl2.ghost_capacity == 0
+    nl3 = allocate(spec, corner)
+    assert not bool(nl3.did_overflow)
+    assert nl3.ghost_capacity >= int(nl3.ghost_count) == int(nl2.ghost_count) > 0
+    expected = assert_matches_oracle(spec, nl3, corner)
+    assert any(key[2] == (-1, -1) for key in expected)
+
+
+# ------------------------------------------------------------------------------------ 5. dead
+@pytest.mark.parametrize("name", ["2d-periodic|symmetric", "3d-symmetric|cutoff|periodic"])
+def test_dead_particles_are_never_neighbours(name):
+    spec = make_spec(name, capacity_multiplier=1.5)
+    r = random_positions(name, seed=4)
+    n = r.shape[0]
+    rng = np.random.default_rng(11)
+    alive = rng.uniform(size=n) > 0.3
+    r_nan = r.copy()
+    r_nan[~alive] = np.nan  # dead slots may hold garbage
+    nl = allocate(spec, r_nan, alive)
+
+    def check(nl, alive):
+        idx = np.asarray(nl.idx)
+        src = np.asarray(nl.ghost_src)
+        assert np.all(idx[~alive] == nl.sentinel)  # empty rows
+        real = idx[idx < n]
+        assert alive[real].all()
+        ghosts = idx[(idx >= n) & (idx < nl.sentinel)] - n
+        assert alive[src[ghosts]].all()
+        assert alive[src[src < n]].all()
+
+    check(nl, alive)
+    assert_matches_oracle(spec, nl, r, alive)
+    # kill more particles (and revive a few) without moving: update must rebuild
+    alive2 = alive.copy()
+    alive2[: n // 4] = False
+    alive2[np.nonzero(~alive)[0][:3]] = True
+    nl2 = update_jit(spec, nl, jnp.asarray(r), jnp.asarray(alive2))
+    check(nl2, alive2)
+    assert_matches_oracle(spec, nl2, r, alive2)
+    # all dead: empty list
+    nl3 = update_jit(spec, nl, jnp.asarray(r), jnp.zeros(n, bool))
+    assert np.all(np.asarray(nl3.idx) == nl3.sentinel) and int(nl3.ghost_count) == 0
+
+
+def test_wrap_periodic_symmetric_cutoff():
+    dom = Domain((0.0, -1.0, 0.0), (2.0, 1.0, 1.0), ("periodic", "symmetric", "cutoff"))
+    r = np.array(
+        [
+            [2.5, 0.5, 0.5],  # x jumps +1 -> 0.5
+            [-2.5, 0.5, 0.5],  # x jumps -2 -> 1.5
+            [4.0, 1.2, 0.5],  # x jumps +2 -> 0; y reflects about 1 -> 0.8
+            [1.0, -1.3, 0.5],  # y reflects about -1 -> -0.7
+            [1.0, 0.0, 1.0],  # z == upper on a cutoff axis: dies
+            [1.0, 0.0, -0.01],  # z below lower: dies
+            [1.0, 0.0, 0.999],  # stays
+            [7.0, 5.0, 9.0],  # already dead: untouched
+        ]
+    )
+    alive = np.array([True] * 7 + [False])
+    rw, alive_w, jumps = jax.jit(dom.wrap)(jnp.asarray(r), jnp.asarray(alive))
+    rw, alive_w, jumps = np.asarray(rw), np.asarray(alive_w), np.asarray(jumps)
+    assert jumps.dtype == np.int32
+    np.testing.assert_array_equal(jumps[:, 0], [1, -2, 2, 0, 0, 0, 0, 0])
+    np.testing.assert_array_equal(jumps[:, 1:], 0)
+    np.testing.assert_allclose(rw[:4, 0], [0.5, 1.5, 0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(rw[:4, 1], [0.5, 0.5, 0.8, -0.7], atol=1e-12)
+    np.testing.assert_array_equal(alive_w, [True, True, True, True, False, False, True, False])
+    np.testing.assert_array_equal(rw[4:6], r[4:6])  # dead by cutoff: positions kept
+    np.testing.assert_array_equal(rw[7], r[7])
+    # unwrapping with the jumps gives back the input on the periodic axis
+    np.testing.assert_allclose(rw[:7, 0] + jumps[:7, 0] * 2.0, r[:7, 0], atol=1e-12)
+    # a wrapped value never lands on the upper face
+    edge, _, j = dom.wrap(jnp.array([[-1e-17, 0.0, 0.5], [2.0, 1.0, 0.5]]))
+    assert np.all(np.asarray(edge)[:, 0] < 2.0) and np.all(np.asarray(edge)[:, 1] < 1.0)
+    np.testing.assert_array_equal(np.asarray(j)[:, 0], [-1, 1])
+    assert BOUNDARY_KINDS.index("cutoff") == 2 and Domain((0,), (1,), (1,)).boundary == ("symmetric",)
+
+
+# ------------------------------------------------------------------------------------ 6. dtypes
+@pytest.mark.parametrize("name", ["2d-periodic|symmetric", "3d-symmetric|cutoff|periodic"])
+def test_float32_and_float64_agree(name):
+    lower, upper, boundary, _, _, _, _ = CONFIGS[name]
+    dx = 0.1
+    # lattice commensurate with the box, radius 2.5 dx: no distance within 0.05 dx of the radius
+    upper = tuple(lo + dx * np.round((hi - lo) / dx) for lo, hi in zip(lower, upper))
+    spec = NeighbourSpec(Domain(lower, upper, boundary), 2.5 * dx if len(lower) == 2 else 1.5 * dx, 0.3 * dx)
+    r = lattice_positions(name, dx=dx, lower=lower, upper=upper)
+    sets = {}
+    for dtype in (jnp.float32, jnp.float64):
+        rr = jnp.asarray(r, dtype)
+        nl = allocate(spec, rr)
+        assert nl.ghost_sign.dtype == dtype and nl.reference.dtype == dtype
+        r_ji, dist, _ = pair_geometry_jit(spec, nl, rr)
+        assert r_ji.dtype == dtype and dist.dtype == dtype
+        assert gather(nl, rr).dtype == dtype
+        nl_u = update_jit(spec, nl, rr + jnp.asarray(spec.skin, dtype))  # forced rebuild, same set
+        assert nl_u.reference.dtype == dtype and not bool(nl_u.did_overflow)
+        sets[dtype] = set(list_pairs(spec, nl, np.asarray(r, dtype)))
+        sets[(dtype, "u")] = set(list_pairs(spec, nl_u, np.asarray(rr + spec.skin)))
+    expected = set(oracle_pairs(spec.domain, r, spec.radius))
+    assert sets[jnp.float32] == sets[jnp.float64] == expected
+    expected_u = set(oracle_pairs(spec.domain, r + spec.skin, spec.radius))
+    assert sets[(jnp.float32, "u")] == sets[(jnp.float64, "u")] == expected_u
+
+
+# ------------------------------------------------------------------------------------ 7. displacement
+def test_displacement_minimum_image_on_periodic_axes_only():
+    dom = Domain((0.0, 0.0, -1.0), (2.0, 1.0, 1.0), ("periodic", "symmetric", "cutoff"))
+    ra = jnp.array([[1.9, 0.9, 0.9], [0.1, 0.1, -0.9]])
+    rb = jnp.array([[0.1, 0.1, -0.9], [1.9, 0.9, 0.9]])
+    dr = np.asarray(dom.displacement(ra, rb))
+    np.testing.assert_allclose(dr, [[-0.2, 0.8, 1.8], [0.2, -0.8, -1.8]], atol=1e-12)
+    # broadcasting (..., d) and a second periodic axis
+    dom2 = Domain((0.0, 0.0), (1.0, 1.0), ("periodic", "periodic"))
+    dr2 = np.asarray(dom2.displacement(jnp.array([[0.95, 0.5]]), jnp.array([0.05, 0.45])))
+    np.testing.assert_allclose(dr2, [[-0.1, 0.05]], atol=1e-12)
+    np.testing.assert_allclose(np.asarray(dom2.displacement(0.7, 0.1)), [-0.4, -0.4], atol=1e-12)
+
+
+def test_pair_geometry_masked_slots_are_safe():
+    spec = make_spec("2d-symmetric")
+    r = random_positions("2d-symmetric", seed=6)
+    nl = allocate(spec, r)
+    r_ji, dist, mask = (np.asarray(a) for a in pair_geometry_jit(spec, nl, jnp.asarray(r)))
+    assert (~mask).any()
+    np.testing.assert_array_equal(dist[~mask], 2 * spec.radius)
+    np.testing.assert_array_equal(r_ji[~mask], [2 * spec.radius, 0.0])
+    np.testing.assert_allclose(dist[mask], np.linalg.norm(r_ji[mask], axis=-1), rtol=1e-12)
+
+    # gradients of a pair sum are finite, even with a particle exactly on a wall (zero distance
+    # to its own ghost)
+    r_wall = r.copy()
+    r_wall[0, 0] = spec.domain.lower[0]
+    nl_wall = allocate(spec, r_wall)
+
+    def energy(x):
+        _, dd, m = pair_geometry(spec, nl_wall, x)
+        return jnp.sum(jnp.where(m & (dd < spec.radius), (spec.radius - dd) ** 2, 0.0))
+
+    grad = np.asarray(jax.grad(energy)(jnp.asarray(r_wall)))
+    assert np.all(np.isfinite(grad)) and np.abs(grad).sum() > 0
+
+
+# ------------------------------------------------------------------------------------ timing
+def test_rebuild_time_100x100_periodic_lattice():
+    """Measure (print) a jitted forced rebuild; assert only that the result is right."""
+    dx = 0.01
+    spec = NeighbourSpec(Domain((0.0, 0.0), (1.0, 1.0), ("periodic", "periodic")), 3.1 * dx, 0.5 * dx)
+    r = jnp.asarray(lattice_positions("2d-periodic", dx=dx, lower=(0.0, 0.0), upper=(1.0, 1.0)))
+    assert r.shape == (10000, 2)
+    nl = allocate(spec, r)
+    stale = dataclasses.replace(nl, reference=nl.reference + spec.skin)  # forces a rebuild
+    fn = jax.jit(update, static_argnums=0)
+    out = jax.block_until_ready(fn(spec, stale, r))
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(fn(spec, stale, r))
+        times.append(time.perf_counter() - t0)
+    print(
+        f"\n[neighbours] forced rebuild, 100x100 periodic lattice, radius 3.1 dx, skin 0.5 dx: "
+        f"median {1e3 * np.median(times):.1f} ms (K = {nl.capacity}, cell capacity {nl.cell_capacity})"
+    )
+    np.testing.assert_array_equal(np.asarray(out.reference), np.asarray(r))
+    _, dist, mask = pair_geometry_jit(spec, out, r)
+    per_row = np.sum(np.asarray(mask & (dist < spec.radius)), axis=1)
+    # lattice points within 3.1 dx of the origin, excluding itself: 28
+    assert np.all(per_row == 28) and not bool(out.did_overflow)
