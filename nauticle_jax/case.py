@@ -265,8 +265,14 @@ def _check_name(reader: _Reader, name: str, node: YNode, path: str, reserved: se
             f"'{name}' is not a valid name: use letters, digits and '_', not starting with a "
             "digit")
     if name in reserved:
-        raise reader.at(node, path).error(f"'{name}' is a reserved name (a built-in symbol, "
-                                          "function or section name); choose another name")
+        if name in BUILTIN_SYMBOLS:
+            what = "a built-in symbol (" + ", ".join(sorted(BUILTIN_SYMBOLS)) + ")"
+        elif name in SECTION_NAMES:
+            what = "a section name of the scene file"
+        else:
+            what = "an SFL function or constant ('nauticle functions' lists them)"
+        raise reader.at(node, path).error(f"'{name}' is a reserved name: it is {what}; "
+                                          "choose another name")
 
 
 def _definitions(reader: _Reader, node, path, reserved, taken,

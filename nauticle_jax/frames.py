@@ -119,7 +119,7 @@ class Recorder:
                                                                      write_case)):
             row = jnp.concatenate([t[None], data])
             idx = jnp.minimum(count, buf.shape[0] - 1)
-            updated = jax.lax.dynamic_update_slice(buf, row[None, :], (idx, 0))
+            updated = jax.lax.dynamic_update_slice(buf, row[None, :], (idx, jnp.zeros((), idx.dtype)))
             buf = jnp.where(cond & (count < buf.shape[0]), updated, buf)
             new.append((buf, count + cond.astype(jnp.int32)))
         return tuple(new)

@@ -41,13 +41,19 @@ class HostContext(Context):
             return Val(np.asarray(self.values[name], dtype=self.dtype))
         if name in self.registry.constants:
             return super().symbol(name, node)
+        if self.unavailable.get(name) == "a constant":
+            raise UnknownSymbolError(
+                f"'{name}' is a constant declared later in the list; constants are evaluated "
+                "in list order, so each may use only the constants above it",
+                start=node.span[0], end=node.span[1], hint=f"move '{name}' further up")
         if name in self.unavailable:
             raise UnknownSymbolError(
                 f"'{name}' is {self.unavailable[name]}, but {self.purpose} must be known before "
                 "the run, so it may use only constants (declared earlier in the list)",
                 start=node.span[0], end=node.span[1])
+        near = did_you_mean(name, self.known_names() | set(self.unavailable))
         raise UnknownSymbolError(
-            f"'{name}' is not defined{did_you_mean(name, set(self.values) | set(self.unavailable))}",
+            f"'{name}' is not defined{near}",
             start=node.span[0], end=node.span[1],
             hint="declare it under constants (before its first use), variables or fields")
 

@@ -254,8 +254,8 @@ class SeriesWriter:
         """Append rows (one array of shape (rows, 1 + width) per output)."""
         for path, rows in zip(self.paths, records):
             if len(rows):
-                with path.open("a") as fh:
-                    np.savetxt(fh, rows, fmt="%.10g")
+                with path.open("a") as fh:  # shortest text that reads back to the same float
+                    fh.writelines(" ".join(repr(float(x)) for x in row) + "\n" for row in rows)
 
 
 def scene_attrs(case, plan, setup, precision: str, version: str) -> dict[str, Any]:

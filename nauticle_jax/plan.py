@@ -24,7 +24,7 @@ import numpy as np
 
 from sfl import Expression, parse
 from sfl.ast import Name
-from sfl.errors import SFLArgumentError, did_you_mean
+from sfl.errors import SFLArgumentError, UnknownSymbolError, did_you_mean
 from sfl.registry import Registry
 
 from . import generation
@@ -189,6 +189,33 @@ def _integer(value: float, at: Located, what: str, minimum: int = 0) -> int:
     return int(value)
 
 
+def _check_order(variables: list[Definition], fields) -> None:
+    """Initial values are computed in list order, variables before fields: no forward use."""
+    var_index = {v.name: i for i, v in enumerate(variables)}
+    field_index = {f.name: i for i, f in enumerate(fields)}
+    for kind, items, index in (("variables", variables, var_index),
+                               ("fields", fields, field_index)):
+        for i, item in enumerate(items):
+            for node in item.value.expr.root.walk():
+                if not isinstance(node, Name):
+                    continue
+                name = node.id
+                if name in index and index[name] >= i:
+                    what = "itself" if index[name] == i else f"'{name}', declared after it"
+                    msg = (f"the initial value of '{item.name}' uses {what}; {kind} get their "
+                           "initial values in list order, so it may use only earlier ones")
+                    hint = None if index[name] == i else f"move '{name}' above '{item.name}'"
+                elif kind == "variables" and name in field_index:
+                    msg = (f"'{name}' is a field, but '{item.name}' is a variable (one global "
+                           "value), set before the fields: its initial value may use only "
+                           "constants and earlier variables")
+                    hint = "declare it under fields, or assign it in an equation"
+                else:
+                    continue
+                raise UnknownSymbolError(msg, item.value.text, node.span[0], node.span[1], hint,
+                                         where=item.value.at.describe())
+
+
 def _domain(case: Case, host: HostContext) -> tuple[Domain, tuple[float, ...]]:
     decl = case.domain
     cell = np.asarray(host.evaluate(decl.cell_size), dtype=np.float64).reshape(-1)
@@ -216,8 +243,11 @@ def _domain(case: Case, host: HostContext) -> tuple[Domain, tuple[float, ...]]:
     return domain, tuple(float(c) for c in cell)
 
 
-def _grids(case: Case, host: HostContext, dim: int) -> tuple[np.ndarray, np.ndarray]:
+def _grids(case: Case, host: HostContext, dim: int,
+           domain: Domain) -> tuple[np.ndarray, np.ndarray]:
     blocks, gids = [], []
+    lo, hi = np.array(domain.lower), np.array(domain.upper)
+    first = 0
     for g in case.grids:
         gid = _scalar(host.evaluate(g.gid), g.gid.at, "gid")
         if g.file is not None:
@@ -234,6 +264,16 @@ def _grids(case: Case, host: HostContext, dim: int) -> tuple[np.ndarray, np.ndar
                 pts = generation.lattice(vals["gpos"], vals["gsize"], vals["gip_dist"], off)
             except ValueError as err:
                 raise g.at.error(str(err)) from None
+        outside = np.any((pts < lo - 1e-9) | (pts > hi + 1e-9), axis=1)
+        if np.any(outside):
+            i = int(np.argmax(outside))
+            raise g.at.error(
+                f"{int(outside.sum())} of the {len(pts)} particles of this grid lie outside the "
+                f"domain [{lo.tolist()}, {hi.tolist()}] (first: particle {first + i} at "
+                f"{pts[i].tolist()})",
+                hint="domain minimum/maximum are in cell units: physical bound = value * "
+                     "cell_size")
+        first += len(pts)
         blocks.append(pts)
         gids.append(np.full(len(pts), gid))
     if not blocks:
@@ -257,6 +297,8 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
     field_names = [f.name for f in case.fields]
     kinds = {**{c: "a constant" for c in const_names}, **{v: "a variable" for v in var_names},
              **{f: "a field" for f in field_names}}
+
+    _check_order(variables, case.fields)
 
     # --- equations: targets, needs ----------------------------------------------------
     eq_plans = []
@@ -376,22 +418,11 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
         values_with_units.update(unit_vectors(dim, np_dtype))
         host.values = values_with_units
         host.purpose = "a grid"
-        positions, gid = _grids(case, host, dim)
+        positions, gid = _grids(case, host, dim, domain)
         n = len(positions)
         if n == 0 and case.initial_condition is None:
             raise case.domain.at.error("the grids generate no particles",
                                        hint="check gsize against gip_dist")
-        if n and domain is not None:
-            lo, hi = np.array(domain.lower), np.array(domain.upper)
-            outside = np.any((positions < lo - 1e-9) | (positions > hi + 1e-9), axis=1)
-            if np.any(outside):
-                i = int(np.argmax(outside))
-                raise case.grids[0].at.error(
-                    f"{int(outside.sum())} generated particles lie outside the domain "
-                    f"[{lo.tolist()}, {hi.tolist()}] (first: particle {i} at "
-                    f"{positions[i].tolist()})",
-                    hint="domain minimum/maximum are in cell units: physical bound = value * "
-                         "cell_size")
         host.values = values
 
     # --- parameter space ------------------------------------------------------------------
@@ -400,14 +431,23 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
     for key in ("simulated_time", "print_interval", "file_start", "file_name_digits",
                 "output_format", "seed"):
         t = case.parameters[key]
-        pvals[key] = _scalar(host.evaluate(t), t.at, key)
+        try:
+            pvals[key] = _scalar(host.evaluate(t), t.at, key)
+        except UnknownSymbolError:
+            if key != "output_format":
+                raise
+            raise t.at.error(f"output_format is ASCII or BINARY, got '{t.text}'") from None
     p_at = {k: case.parameters[k].at for k in case.parameters}
     if pvals["simulated_time"] < 0:
-        raise p_at["simulated_time"].error("simulated_time must not be negative")
+        raise p_at["simulated_time"].error(
+            f"simulated_time must not be negative, got {pvals['simulated_time']:g}")
     if pvals["print_interval"] <= 0:
-        raise p_at["print_interval"].error("print_interval must be positive")
+        raise p_at["print_interval"].error(
+            f"print_interval must be positive, got {pvals['print_interval']:g}",
+            hint="it is the simulated time between two output frames, e.g. print_interval: 0.1")
     if pvals["output_format"] not in (0, 1):
-        raise p_at["output_format"].error("output_format is ASCII or BINARY")
+        raise p_at["output_format"].error(
+            f"output_format is ASCII or BINARY, got {pvals['output_format']:g}")
     run_condition = None
     run_names = _names(run_text.expr)
     if run_names - set(values) - set(registry.constants):

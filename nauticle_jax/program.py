@@ -109,14 +109,15 @@ class Program:
             try:
                 out[name] = np.loadtxt(path, ndmin=2, dtype=np.float64)
             except ValueError as err:
-                raise CaseError(f"field '{name}': '{path.name}' is not a table of numbers: "
-                                f"{err}") from None
+                raise self.setup.field_exprs[name].at.error(
+                    f"field '{name}': '{path.name}' is not a table of numbers: {err}") from None
         return out
 
     def _builtins(self, state: State | None = None, write_case=None) -> dict[str, Val]:
         return builtin_symbols(
             self.n, self.plan.dim, self.dtype, self.setup.gid,
-            alive=None if state is None else state.alive, write_case=write_case,
+            alive=None if state is None else state.alive,
+            write_case=jnp.zeros((), self.dtype) if write_case is None else write_case,
             substeps=None if state is None else state.substeps,
             all_steps=None if state is None else state.step)
 
@@ -151,9 +152,10 @@ class Program:
                 numel = int(np.prod(val.tshape))
                 if table.shape != (self.n, numel):
                     raise text.at.error(
-                        f"field '{name}' file holds {table.shape[0]} rows of {table.shape[1]} "
-                        f"numbers; expected {self.n} rows (one per particle) of {numel} (the "
-                        f"shape of its value, {describe_shape(val.tshape)})")
+                        f"field '{name}': '{setup.field_files[name].name}' holds "
+                        f"{table.shape[0]} rows of {table.shape[1]} numbers; expected {self.n} "
+                        f"rows (one per particle) of {numel} (the shape of its value, "
+                        f"{describe_shape(val.tshape)})")
                 fields[name] = jnp.asarray(table.reshape((self.n,) + val.tshape), self.dtype)
                 continue
             fields[name] = jnp.asarray(ctx.per_particle_data(val), self.dtype)
@@ -172,7 +174,8 @@ class Program:
                 raise CaseError(f"'{name}' is read before its last assignment, but no "
                                 "equation assigns it")
         alive = None
-        if self.plan.domain is not None and "cutoff" in self.plan.domain.boundary:
+        if (self.plan.domain is not None and "cutoff" in self.plan.domain.boundary
+                and self.plan.r_assigned):  # particles can leave only if they move
             alive = jnp.ones((self.n,), bool)
         state = State(fields=carried, variables=variables, history=history,
                       time=jnp.zeros((), self.dtype), step=jnp.zeros((), jnp.int32),
@@ -250,6 +253,12 @@ class Program:
             mask = None
             if eq.condition is not None:
                 cval = evaluate_expression(eq.condition, ctx, where=eq.where + " condition")
+                if cval.tshape != ():
+                    raise SFLShapeError(
+                        f"a condition must be a scalar (true where non-zero), but this gives "
+                        f"{describe_shape(cval.tshape)}", eq.condition.text,
+                        eq.condition.root.span[0], eq.condition.root.span[1],
+                        where=eq.where + " condition")
                 if not per_particle and cval.per_particle:
                     raise SFLArgumentError(
                         "the condition of a variable equation must be one value, not one per "

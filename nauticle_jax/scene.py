@@ -82,9 +82,14 @@ def apply_overrides(case: Case, overrides: dict[str, Any] | None) -> Case:
                 params[name] = new
             elif name == "dt":
                 variables.insert(0, Definition("dt", new, at))
+            elif any(f.name == name for f in case.fields):
+                raise CaseError(f"--set {name}: '{name}' is a field; --set changes only "
+                                "constants, variables and parameter_space entries",
+                                hint=f"valid names: {', '.join(names)}")
             else:
                 raise CaseError(f"--set {name}: no constant, variable or parameter_space entry "
-                                f"is called '{name}'{did_you_mean(name, names)}")
+                                f"is called '{name}'{did_you_mean(name, names)}",
+                                hint=f"valid names: {', '.join(names)}")
     return replace(case, constants=tuple(constants), variables=tuple(variables), parameters=params)
 
 
@@ -165,10 +170,16 @@ class Scene:
         """Every field of ``state`` (frozen ones recomputed from ``params``)."""
         return self.program.all_fields(self.params if params is None else params, state)
 
-    def evaluate_global(self, expr, state: State, params=None):
-        """Evaluate an SFL expression (text or parsed) to one value on ``state``."""
+    def evaluate_global(self, expr, state: State, params=None, where: str | None = None):
+        """Evaluate an SFL expression (text or parsed) to one value on ``state``.
+
+        ``where`` names the text's origin in error messages (default: the scene's
+        ``run_simulation`` entry when ``expr`` is the run condition).
+        """
         if isinstance(expr, str):
             expr = parse(expr)
+        if where is None and expr is self.plan.run_condition:
+            where = self.case.parameters["run_simulation"].at.describe()
         params = self.params if params is None else params
         prog = self.program
         ctx = SceneContext(prog.registry, prog.dtype, prog.n or None,
@@ -177,7 +188,7 @@ class Scene:
                            builtins=prog._builtins(state), alive=state.alive,
                            interactions=None if prog.interactions is None else
                            prog.interactions.begin(state, prog.all_fields(params, state)))
-        val = evaluate_expression(expr, ctx)
+        val = evaluate_expression(expr, ctx, where=where)
         return val.data
 
     # --- running ----------------------------------------------------------------------------
@@ -195,9 +206,15 @@ class Scene:
 
     def check(self) -> None:
         """Trace one step abstractly: every shape and symbol error surfaces, nothing runs."""
-        jax.eval_shape(lambda p, s: self.program.step(p, s), self.params, self.state)
-        for o in self.plan.outputs:
-            jax.eval_shape(lambda s: self.evaluate_global(o.data, s), self.state)
+        from .frames import Recorder
+
+        prog = self.program
+        jax.eval_shape(lambda p, s: prog.step(p, s), self.params, self.state)
+        if self.plan.outputs:
+            jax.eval_shape(lambda p, s: Recorder(prog)._values(p, s, prog.frozen(p), None),
+                           self.params, self.state)
+        if self.plan.run_condition is not None:
+            jax.eval_shape(lambda s: self.evaluate_global(self.plan.run_condition, s), self.state)
 
 
 def load(path: str | Path, overrides: dict[str, Any] | None = None,

@@ -126,14 +126,17 @@ def _unclosed_paren(text: str, upto: int) -> int | None:
     return stack[-1] if stack else None
 
 
+_EQUALS_HINT = ("'=' may appear once, between the assigned name and its value; "
+                "to compare values use eq(a, b), lt(a, b), gte(a, b), ...")
+
+
 def _syntax_error(text: str, err: lark.exceptions.UnexpectedInput) -> SFLSyntaxError:
     if isinstance(err, lark.exceptions.UnexpectedCharacters):
         pos = err.pos_in_stream
         ch = text[pos] if pos < len(text) else ""
         hint = None
         if ch == "=":
-            hint = ("'=' may appear once, between the assigned name and its value; "
-                    "to compare values use eq(a, b), lt(a, b), gte(a, b), ...")
+            hint = _EQUALS_HINT
         elif ch == "#":
             hint = "'#' is not part of SFL (YAML comments must be outside quotes)"
         elif ch in "!&<>":
@@ -155,6 +158,8 @@ def _syntax_error(text: str, err: lark.exceptions.UnexpectedInput) -> SFLSyntaxE
     hint = _expected_text(expected) or None
     if tok.type == "RPAR" and _unclosed_paren(text, start) is None:
         hint = "this ')' has no matching '('"
+    elif tok.type == "EQUAL":  # the contextual lexer reports '=' as a token, not a character
+        hint = _EQUALS_HINT
     elif tok.type in ("NAME", "NUMBER", "LPAR") and ("STAR" in expected or "PLUS" in expected):
         hint = "two values side by side need an operator between them (e.g. '*')"
     return SFLSyntaxError(what, text, start, end, hint)
