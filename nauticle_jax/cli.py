@@ -77,6 +77,7 @@ class _Progress:
 
 def cmd_run(args) -> int:
     scene = _load(args)
+    scene.check()  # shape and symbol errors before any file is written
     out = Path(args.output) if args.output else Path.cwd() / f"{Path(args.scene).stem}_output"
     out.mkdir(parents=True, exist_ok=True)
     progress = _Progress(scene.plan.simulated_time, out / "run.log", args.quiet)

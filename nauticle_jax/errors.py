@@ -28,12 +28,12 @@ class CaseError(NauticleError):
             where = self.file + (f":{self.line}" if self.line else "")
         elif self.line:
             where = f"line {self.line}"
-        head = "Scene error"
+        head = "Scene error" if where or self.path else ""
         if where:
             head += f" in {where}"
         if self.path:
             head += f" at {self.path}"
-        text = f"{head}: {self.message}"
+        text = f"{head}: {self.message}" if head else self.message
         if self.hint:
             text += f"\n  {self.hint}"
         return text

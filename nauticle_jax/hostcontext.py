@@ -11,7 +11,7 @@ import numpy as np
 
 from sfl import Context, Val
 from sfl.ast import Name
-from sfl.errors import UnknownSymbolError, did_you_mean
+from sfl.errors import SFLArgumentError, UnknownSymbolError, did_you_mean
 from sfl.evaluator import evaluate_expression
 from sfl.registry import Registry
 
@@ -56,6 +56,11 @@ class HostContext(Context):
             f"'{name}' is not defined{near}",
             start=node.span[0], end=node.span[1],
             hint="declare it under constants (before its first use), variables or fields")
+
+    def random_key(self):
+        raise SFLArgumentError(
+            f"{self.purpose} must be known before the run, so it cannot use random numbers",
+            hint="per-particle random values belong in a field, e.g. '- phi: rand(0, 1)'")
 
     def known_names(self) -> set[str]:
         return set(self.values) | set(self.registry.constants)

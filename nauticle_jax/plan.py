@@ -401,10 +401,15 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
     values: dict[str, np.ndarray] = {}
     unavailable = {n: kinds[n] for n in kinds}
     unavailable.update({b: "a built-in particle symbol" for b in BUILTIN_SYMBOLS})
-    host = HostContext(registry, np_dtype, values, unavailable, "a constant")
+    # Host values are always float64, whatever the scene's precision: they decide particle
+    # counts and step counts, which must not depend on float32 round-off.
+    host = HostContext(registry, np.float64, values, unavailable, "a constant")
     for c in constants:
         unavailable.pop(c.name, None)
         values[c.name] = host.evaluate(c.value)
+        if np.any(np.isnan(values[c.name])):
+            raise c.value.at.error(f"constant '{c.name}' is NaN (not a number): check "
+                                   f"'{c.value.text}' (e.g. sqrt or log of a negative number)")
 
     domain = cell_size = None
     positions = gid = None
@@ -415,7 +420,7 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
         domain, cell_size = _domain(case, host)
         dim = domain.dim
         values_with_units = dict(values)
-        values_with_units.update(unit_vectors(dim, np_dtype))
+        values_with_units.update(unit_vectors(dim, np.float64))
         host.values = values_with_units
         host.purpose = "a grid"
         positions, gid = _grids(case, host, dim, domain)

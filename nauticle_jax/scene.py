@@ -33,10 +33,15 @@ PRECISIONS = {"single": "float32", "double": "float64"}
 
 
 def set_precision(precision: str) -> str:
-    """The dtype name for ``"single"``/``"double"``; double switches on JAX's x64 mode."""
+    """The dtype name for ``"single"``/``"double"``.
+
+    JAX's 64-bit mode is switched on in both cases: host-side values (particle counts, step
+    counts, output times) are always computed in float64, and a single-precision scene uses
+    explicit float32 arrays throughout.
+    """
     if precision not in PRECISIONS:
         raise CaseError(f"precision must be 'single' or 'double', not {precision!r}")
-    if precision == "double" and not jax.config.read("jax_enable_x64"):
+    if not jax.config.read("jax_enable_x64"):
         jax.config.update("jax_enable_x64", True)
     return PRECISIONS[precision]
 
@@ -156,6 +161,20 @@ class Scene:
         self.params: dict[str, jax.Array] = self.program.default_params()
         state = self.program.init(self.params)
         self.state: State = state.replace(time=jnp.asarray(t0, self.program.dtype))
+        if self.plan.run_condition is not None:
+            self._check_run_condition()
+
+    def _check_run_condition(self) -> None:
+        """``run_simulation`` read during the run: its symbols and shape, checked abstractly."""
+        shape = jax.eval_shape(lambda s: self.evaluate_global(self.plan.run_condition, s),
+                               self.state).shape
+        if shape != ():
+            n = self.plan.n
+            what = ("a value per particle" if n and shape[:1] == (n,) else
+                    f"a value of shape {shape}")
+            raise self.case.parameters["run_simulation"].at.error(
+                f"run_simulation must be one value (true or false), but this gives {what}",
+                hint="reduce it over the particles with fmin, fmax, fsum or fmean")
 
     # --- pure functions ---------------------------------------------------------------------
     def step(self, params: dict[str, Any], state: State) -> State:
@@ -213,8 +232,6 @@ class Scene:
         if self.plan.outputs:
             jax.eval_shape(lambda p, s: Recorder(prog)._values(p, s, prog.frozen(p), None),
                            self.params, self.state)
-        if self.plan.run_condition is not None:
-            jax.eval_shape(lambda s: self.evaluate_global(self.plan.run_condition, s), self.state)
 
 
 def load(path: str | Path, overrides: dict[str, Any] | None = None,

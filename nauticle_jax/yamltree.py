@@ -99,8 +99,18 @@ def loads(text: str, source: str = "<string>") -> YNode:
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark
         line = mark.line + 1 if mark else None
-        raise CaseError(f"not valid YAML: {err.problem}", file=source, line=line,
-                        hint=err.context if err.context else None) from None
+        problem = str(err.problem)
+        where = f" (column {mark.column + 1})" if mark else ""
+        if "'\\t'" in problem or "\t" in problem:
+            hint = "YAML does not allow tabs for indentation: indent with spaces"
+        elif "expected <block end>" in problem or "not allowed here" in problem:
+            hint = ("check the indentation of this line and the lines above it: the keys of one "
+                    "mapping line up, and so do the '- ' items of one list (they cannot be mixed "
+                    "at the same level)")
+        else:
+            hint = err.context if err.context else None
+        raise CaseError(f"not valid YAML: {problem}{where}", file=source, line=line,
+                        hint=hint) from None
     except yaml.YAMLError as err:
         raise CaseError(f"not valid YAML: {err}", file=source) from None
     if node is None:
