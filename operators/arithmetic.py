@@ -9,6 +9,8 @@ integer matrix power for square matrices, ``:`` and ``%`` are term-by-term.
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 
@@ -74,12 +76,15 @@ def power(a, b):
     except jax.errors.ConcretizationTypeError:
         raise ArgumentProblem("a matrix power needs an exponent known before the run", arg=1) \
             from None
-    if k != int(k) or k < 0:
+    if not math.isfinite(k) or k != int(k) or k < 0:
         raise ArgumentProblem(f"a matrix power needs a non-negative integer exponent, not {k:g} "
                               "(use inverse() for negative powers)", arg=1)
     out = jnp.eye(a.shape[0], dtype=a.dtype)
-    for _ in range(int(k)):
-        out = out @ a
+    base, k = a, int(k)
+    while k:  # exponentiation by squaring: about log2(k) products
+        if k & 1:
+            out = out @ base
+        base, k = base @ base, k >> 1
     return out
 
 

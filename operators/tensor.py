@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from sfl.errors import ArgumentProblem
 from sfl.evaluator import as_matrix, describe_shape, from_matrix
@@ -42,6 +43,8 @@ def elem(t, row, col):
     r, c = jnp.round(row.reshape(-1)[0]), jnp.round(col.reshape(-1)[0])
     cr, cc = _concrete(r), _concrete(c)
     if cr is not None and cc is not None:
+        if not (np.isfinite(cr) and np.isfinite(cc)):
+            raise ArgumentProblem(f"elem index ({cr:g}, {cc:g}) is not a finite number")
         flat = int(cr) * cols + int(cc)
         if not 0 <= flat < t.size or cr < 0 or cc < 0:
             raise ArgumentProblem(f"elem index ({int(cr)}, {int(cc)}) is outside "
@@ -103,7 +106,7 @@ def inverse(m):
 def identity(n):
     """The n x n identity matrix (n known before the run, 1 <= n <= 3)."""
     k = _concrete(n)
-    if k is None or k != int(k) or not 1 <= k <= 3:
+    if k is None or not 1 <= k <= 3 or k != int(k):  # range first: int() fails on inf/nan
         raise ArgumentProblem("identity(n) needs n = 1, 2 or 3, known before the run", arg=0)
     return from_matrix(jnp.eye(int(k), dtype=n.dtype))
 

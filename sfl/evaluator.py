@@ -212,6 +212,10 @@ def _evaluate_call(node: Call, ctx: Context) -> Val:
         return spec.impl(ctx, node, args)
     except ArgumentProblem as problem:
         raise _problem_to_error(problem, node.span, node.args) from None
+    except SFLError as err:  # raised by the context (e.g. no PRNG key): point at the call
+        if err.start is None:
+            err.start, err.end = node.span
+        raise
 
 
 def _evaluate_operator(op: str, node: Node, operands: Sequence[Node], ctx: Context) -> Val:
