@@ -207,7 +207,10 @@ class Domain:
         r = jnp.asarray(r)
         sign = np.array([-1.0 if c else 1.0 for c in code])
         offset = np.array(
-            [2 * lo if c < 0 else (2 * hi if c > 0 else 0.0) for c, lo, hi in zip(code, self.lower, self.upper)]
+            [
+                2 * lo if c < 0 else (2 * hi if c > 0 else 0.0)
+                for c, lo, hi in zip(code, self.lower, self.upper)
+            ]
         )
         return r * jnp.asarray(sign, r.dtype) + jnp.asarray(offset, r.dtype)
 

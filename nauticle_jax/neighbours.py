@@ -41,6 +41,14 @@ Implementation notes:
 * The candidate distance handed to jax-md is ``(radius + skin) * (1 + 1e-4)`` so that float32
   rounding in cell hashing can never lose a pair; the list may therefore hold a few candidates
   slightly beyond ``radius + skin`` (operators test ``dist < h_ij`` themselves).
+* Every build (in :func:`allocate` too) goes through jax-md's fixed-capacity update path with
+  ``dr_threshold = 0``: the skin test is ours because it must also rebuild the ghosts, and the
+  custom mask closes over the current dead/unused masks, so the jax-md ``NeighborList`` is a
+  template rebuilt inside each trace and not stored in :class:`NeighbourList` (its static
+  function fields would change the pytree structure under ``lax.scan``). This uses the
+  positional fields of ``jax_md.partition.NeighborList`` as of jax-md 0.2.29.
+* Rows are computed for ghost slots too (jax-md works on the whole point set) but emptied by the
+  mask, so they cost time, never columns.
 """
 
 from __future__ import annotations
@@ -401,7 +409,8 @@ def _jaxmd_points(spec: NeighbourSpec, r, alive, ghost_src, ghost_sign, ghost_of
     n, d = r.shape
     g = ghost_src.shape[0]
     r = lax.stop_gradient(r)
-    x = _to_frame(lay, jnp.concatenate([r, _ghost_positions(spec, r, ghost_src, ghost_sign, ghost_offset)]))
+    ghosts = _ghost_positions(spec, r, ghost_src, ghost_sign, ghost_offset)
+    x = _to_frame(lay, jnp.concatenate([r, ghosts]))
     box = jnp.asarray(lay.box, r.dtype)
     parked = jnp.concatenate([~alive, ghost_src >= n])  # never a neighbour
     # spread parked points over the cell centres (rank q -> flat cell q mod n_cells, the flat
@@ -480,7 +489,8 @@ def allocate(spec: NeighbourSpec, r, alive=None) -> NeighbourList:
     Two jitted passes (each compiled once per spec and shapes) measure the ghosts and the cell
     occupancy, then build the list with jax-md's ``neighbor_list`` update path at a column
     capacity that cannot overflow and measure the row occupancy; ``idx`` is then cut to ``K``
-    columns (jax-md compacts valid entries first).
+    columns (jax-md compacts valid entries first). That temporary build holds
+    ``N x 3^D x cell capacity`` indices (``D`` = 2 or 3).
     """
     r = lax.stop_gradient(_check_positions(spec, r))
     n = r.shape[0]
@@ -505,7 +515,10 @@ def allocate(spec: NeighbourSpec, r, alive=None) -> NeighbourList:
         full, occupancy = _build_full(spec, r, alive, n_slots, cell_capacity, k_max)
         if not bool(full.did_overflow):
             break
-        # only a cell exactly on a boundary hashed differently can get here: add room
+        if cell_capacity is None:  # all-pairs with K = N_ext - 1 cannot overflow
+            raise RuntimeError("neighbour list overflowed while allocating; please report")
+        # only a point exactly on a cell boundary, hashed differently by the two passes, can
+        # get here: add room and build again
         cell_capacity += max(1, cell_capacity // 8)
     else:
         raise RuntimeError("neighbour list overflowed while allocating; please report")

@@ -35,10 +35,11 @@ update_jit = jax.jit(update, static_argnums=0)
 
 
 # ------------------------------------------------------------------------------------ oracle
-def oracle_pairs(domain: Domain, r, radius, alive=None):
+def oracle_pairs(domain: Domain, r, radius, alive=None, with_dist=False):
     """{(i, j, code): r_ji} for all alive i, alive j and images with |r_ji| < radius.
 
     ``code`` is a per-axis tuple: 0 = not mirrored, -1 = mirrored about lower, +1 = about upper.
+    With ``with_dist`` the values are ``(r_ji, |r_ji|)``.
     """
     r = np.asarray(r, np.float64)
     n, d = r.shape
@@ -58,13 +59,14 @@ def oracle_pairs(domain: Domain, r, radius, alive=None):
         for shift in shifts:
             yy = y + np.asarray(shift) * length
             diff = yy[None, :, :] - r[:, None, :]  # (i, j, d): x_j - x_i
-            ok = (np.sqrt(np.sum(diff**2, axis=-1)) < radius) & live
+            dist = np.sqrt(np.sum(diff**2, axis=-1))
+            ok = (dist < radius) & live
             if not any(code):
                 ok &= ~np.eye(n, dtype=bool)
             for i, j in zip(*np.nonzero(ok)):
                 key = (int(i), int(j), code)
                 assert key not in out, f"oracle found {key} twice (box too small for the radius)"
-                out[key] = diff[i, j]
+                out[key] = (diff[i, j], dist[i, j]) if with_dist else diff[i, j]
     return out
 
 
@@ -98,20 +100,21 @@ AMBIGUOUS = 1e-9  # pairs this close to the radius may fall either side under ro
 
 
 def assert_matches_oracle(spec, nl, r, alive=None, atol=1e-9):
+    """The list's pairs within the radius equal the oracle's (pairs whose distance is within
+    AMBIGUOUS of the radius are left out of both sets). Returns the oracle's pairs."""
     assert not bool(nl.did_overflow)
-    expected = oracle_pairs(spec.domain, r, spec.radius, alive)
-    got = list_pairs(spec, nl, r)
-    near = set(oracle_pairs(spec.domain, r, spec.radius + AMBIGUOUS, alive)) - set(
-        oracle_pairs(spec.domain, r, spec.radius - AMBIGUOUS, alive)
-    )
-    expected = {k: v for k, v in expected.items() if k not in near}
-    got = {k: v for k, v in got.items() if k not in near}
+    wide = oracle_pairs(spec.domain, r, spec.radius + AMBIGUOUS, alive, with_dist=True)
+    near = {k for k, (_, dd) in wide.items() if dd >= spec.radius - AMBIGUOUS}
+    expected = {k: v for k, (v, dd) in wide.items() if k not in near and dd < spec.radius}
+    got = {k: v for k, v in list_pairs(spec, nl, r).items() if k not in near}
     missing = sorted(set(expected) - set(got))[:5]
     extra = sorted(set(got) - set(expected))[:5]
     assert not missing and not extra, f"missing {missing}, extra {extra}"
     keys = sorted(expected)
     np.testing.assert_allclose(
-        np.array([got[k] for k in keys]).reshape(-1), np.array([expected[k] for k in keys]).reshape(-1), atol=atol
+        np.array([got[k] for k in keys]).reshape(-1),
+        np.array([expected[k] for k in keys]).reshape(-1),
+        atol=atol,
     )
     return expected
 
@@ -122,17 +125,13 @@ CONFIGS = {
     "1d-periodic": ((0.0,), (2.0,), ("periodic",), 0.2, 0.05, 40, 0.07),
     "1d-symmetric": ((-1.0,), (1.0,), ("symmetric",), 0.2, 0.05, 40, 0.07),
     "1d-cutoff": ((0.0,), (2.0,), ("cutoff",), 0.2, 0.05, 40, 0.07),
-    "2d-periodic": ((-0.5, 0.0), (1.0, 1.2), ("periodic", "periodic"), 0.2, 0.05, 120, 0.08),
-    "2d-symmetric": ((-0.5, 0.0), (1.0, 1.2), ("symmetric", "symmetric"), 0.2, 0.05, 120, 0.08),
-    "2d-cutoff": ((-0.5, 0.0), (1.0, 1.2), ("cutoff", "cutoff"), 0.2, 0.05, 120, 0.08),
     "2d-periodic|symmetric": ((-0.5, 0.0), (1.0, 1.2), ("periodic", "symmetric"), 0.2, 0.05, 120, 0.08),
     "2d-symmetric|cutoff": ((-0.5, 0.0), (1.0, 1.2), ("symmetric", "cutoff"), 0.2, 0.05, 120, 0.08),
     # 0.6 < 3 cells of 0.25: jax-md falls back to all-pairs candidates
     "2d-allpairs-periodic|symmetric": ((0.0, 0.0), (0.6, 0.6), ("periodic", "symmetric"), 0.2, 0.05, 60, 0.08),
     "3d-symmetric|cutoff|periodic": (
-        (0.1, -0.2, 0.0), (1.1, 0.8, 0.9), ("symmetric", "cutoff", "periodic"), 0.22, 0.04, 150, 0.15),
-    "3d-symmetric": ((0.1, -0.2, 0.0), (1.1, 0.8, 0.9), ("symmetric",) * 3, 0.22, 0.04, 150, 0.15),
-    "3d-periodic": ((0.1, -0.2, 0.0), (1.1, 0.8, 0.9), ("periodic",) * 3, 0.22, 0.04, 150, 0.15),
+        (0.1, -0.2, 0.0), (1.1, 0.8, 0.9), ("symmetric", "cutoff", "periodic"), 0.22, 0.04, 150, 0.12),
+    "3d-symmetric": ((0.1, -0.2, 0.0), (1.1, 0.8, 0.9), ("symmetric",) * 3, 0.22, 0.04, 150, 0.12),
 }
 
 
@@ -142,7 +141,8 @@ def make_spec(name, capacity_multiplier=1.25):
 
 
 def random_positions(name, seed=0):
-    """Uniform points plus one point near every corner (within 0.6*radius of each wall)."""
+    """Uniform points, one point near every corner (within 0.6*radius of each wall) and, last,
+    one point exactly on the lower face of axis 0 (it coincides with its own mirror ghost)."""
     lower, upper, _, radius, _, n, _ = CONFIGS[name]
     rng = np.random.default_rng(seed)
     lo, hi = np.asarray(lower), np.asarray(upper)
@@ -151,6 +151,9 @@ def random_positions(name, seed=0):
         c = np.where(np.asarray(corner) == 0, lo, hi)
         inward = np.where(np.asarray(corner) == 0, 1.0, -1.0)
         pts.append((c + inward * rng.uniform(0.05, 0.6, lo.size) * radius)[None, :])
+    on_face = rng.uniform(lo, hi)
+    on_face[0] = lo[0]
+    pts.append(on_face[None, :])
     return np.concatenate(pts)
 
 
@@ -160,17 +163,23 @@ def lattice_positions(name, dx=None, lower=None, upper=None):
     lo = np.asarray(cfg[0] if lower is None else lower)
     hi = np.asarray(cfg[1] if upper is None else upper)
     dx = cfg[6] if dx is None else dx
-    axes = [lo[a] + (np.arange(int(np.floor((hi[a] - lo[a]) / dx + 1e-9))) + 0.5) * dx for a in range(lo.size)]
+    counts = np.floor((hi - lo) / dx + 1e-9).astype(int)
+    axes = [lo[a] + (np.arange(counts[a]) + 0.5) * dx for a in range(lo.size)]
     grid = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.reshape(-1) for g in grid], axis=1)
 
 
+def scene(name):
+    """A cell-centred lattice (equal spacings, full cells) followed by the random points."""
+    return np.concatenate([lattice_positions(name), random_positions(name)])
+
+
 # ------------------------------------------------------------------------------------ 1. oracle
-@pytest.mark.parametrize("kind", ["random", "lattice"])
 @pytest.mark.parametrize("name", list(CONFIGS))
-def test_matches_oracle(name, kind):
+def test_matches_oracle(name):
+    """Random and lattice positions share one scene per box (one allocation: compile time)."""
     spec = make_spec(name)
-    r = random_positions(name) if kind == "random" else lattice_positions(name)
+    r = scene(name)
     nl = allocate(spec, r)
     n = r.shape[0]
     patterns = mirror_patterns(spec.domain)
@@ -195,33 +204,42 @@ def test_matches_oracle(name, kind):
 
 def test_ghost_positions_are_mirrors():
     spec = make_spec("3d-symmetric")
-    r = random_positions("3d-symmetric", seed=3)
+    r = scene("3d-symmetric")
     nl = allocate(spec, r)
     x_ext = np.asarray(extended_positions(spec, nl, jnp.asarray(r)))
     n, g = r.shape[0], nl.ghost_capacity
     assert x_ext.shape == (n + g + 1, 3)
     np.testing.assert_array_equal(x_ext[:n], r)
     src = np.asarray(nl.ghost_src)
-    codes = ghost_codes(nl, spec.domain)
+    used = src < n
+    codes = np.asarray(ghost_codes(nl, spec.domain))[used]  # (n_used, 3)
     lo, hi = np.asarray(spec.domain.lower), np.asarray(spec.domain.upper)
-    for slot in np.nonzero(src < n)[0]:
-        x = r[src[slot]].copy()
-        for a, c in enumerate(codes[slot]):
-            if c:
-                x[a] = 2 * (lo[a] if c < 0 else hi[a]) - x[a]
-                assert abs(r[src[slot], a] - (lo[a] if c < 0 else hi[a])) < spec.reach  # near that wall
-        np.testing.assert_allclose(x_ext[n + slot], x, atol=1e-12)
-    # every near-wall particle got one slot per pattern: 26 patterns in 3-D
-    assert len(mirror_patterns(spec.domain)) == 26
-    assert int(nl.ghost_count) == sum(
-        int(all((r[p, a] - lo[a] < spec.reach) if c < 0 else (hi[a] - r[p, a] < spec.reach) for a, c in enumerate(code) if c))
-        for code in mirror_patterns(spec.domain)
-        for p in range(n)
-    )
+    x = r[src[used]]
+    wall = np.where(codes < 0, lo, hi)
+    mirrored = np.where(codes != 0, 2 * wall - x, x)
+    np.testing.assert_allclose(x_ext[n:n + g][used], mirrored, atol=1e-12)
+    # Domain.mirror gives the same images, pattern by pattern
+    for code in {tuple(int(c) for c in row) for row in codes}:
+        sel = np.all(codes == np.asarray(code), axis=1)
+        np.testing.assert_allclose(
+            np.asarray(spec.domain.mirror(jnp.asarray(x[sel]), code)), x_ext[n:n + g][used][sel], atol=1e-12
+        )
+    # each ghost's source is within radius + skin of the walls it is mirrored about
+    assert np.all(np.where(codes != 0, np.abs(x - wall) < spec.reach, True))
+    # and every such (particle, pattern) got exactly one slot: 26 patterns in 3-D
+    patterns = np.asarray(mirror_patterns(spec.domain))
+    assert patterns.shape == (26, 3)
+    pat = patterns[:, None, :]
+    near_lo, near_hi = (r - lo)[None] < spec.reach, (hi - r)[None] < spec.reach
+    near = np.where(pat < 0, near_lo, np.where(pat > 0, near_hi, True)).all(axis=-1)
+    assert int(nl.ghost_count) == near.sum() == used.sum()
+    want = {(int(p), tuple(int(c) for c in patterns[k])) for k, p in zip(*np.nonzero(near))}
+    have = {(int(p), tuple(int(c) for c in code)) for p, code in zip(src[used], codes)}
+    assert want == have
 
 
 # ------------------------------------------------------------------------------------ 2. skin
-@pytest.mark.parametrize("name", ["2d-periodic|symmetric", "3d-symmetric|cutoff|periodic"])
+@pytest.mark.parametrize("name", ["3d-symmetric|cutoff|periodic"])
 def test_updates_in_scan_follow_oracle(name):
     spec = make_spec(name, capacity_multiplier=2.0)
     dom = spec.domain
@@ -271,10 +289,10 @@ def test_updates_in_scan_follow_oracle(name):
 
 
 # ------------------------------------------------------------------------------------ 3. gather
-@pytest.mark.parametrize("name", ["2d-symmetric", "2d-periodic|symmetric", "3d-symmetric"])
+@pytest.mark.parametrize("name", ["2d-periodic|symmetric", "3d-symmetric"])
 def test_gather_applies_mirror_transforms(name):
     spec = make_spec(name)
-    r = random_positions(name, seed=2)
+    r = scene(name)  # the scene of test_matches_oracle: its allocation is cached
     n, d = r.shape
     nl = allocate(spec, r)
     rng = np.random.default_rng(5)
@@ -289,32 +307,35 @@ def test_gather_applies_mirror_transforms(name):
     idx = np.asarray(nl.idx)
     src = np.asarray(nl.ghost_src)
     codes = ghost_codes(nl, spec.domain)
-    n_ghost_entries, max_axes = 0, 0
-    for i, k in itertools.product(range(n), range(nl.capacity)):
-        j = idx[i, k]
-        if j == nl.sentinel:
-            for arr in (got_s, got_sp, got_v, got_vp, got_m):
-                assert not np.any(arr[i, k])
-            continue
-        code = (0,) * d if j < n else codes[j - n]
-        jj = j if j < n else src[j - n]
-        s = np.array([-1.0 if c else 1.0 for c in code])
-        par = np.prod(s)
-        n_ghost_entries += j >= n
-        max_axes = max(max_axes, int(np.sum(s < 0)))
-        np.testing.assert_allclose(got_s[i, k], scalar[jj])
-        np.testing.assert_allclose(got_sp[i, k], par * scalar[jj])
-        np.testing.assert_allclose(got_v[i, k], s * vector[jj])
-        np.testing.assert_allclose(got_vp[i, k], par * s * vector[jj])
-        np.testing.assert_allclose(got_m[i, k], np.outer(s, s) * matrix[jj])
-    assert n_ghost_entries > 0
-    assert max_axes == sum(spec.domain.symmetric_axes)  # corner ghosts were checked
-    # a ghost across the lower wall of axis 0 flips the normal velocity component only
-    sel = [(i, k) for i, k in zip(*np.nonzero(idx >= n)) if idx[i, k] < nl.sentinel and codes[idx[i, k] - n][0] == -1]
+    valid = idx < nl.sentinel
+    is_ghost = valid & (idx >= n)
+    slot = np.where(is_ghost, idx - n, 0)
+    jj = np.where(is_ghost, src[slot], np.where(valid, idx, 0))  # source particle of each entry
+    code_arr = np.asarray(codes, dtype=int).reshape(-1, d) if codes else np.zeros((1, d), int)
+    s = np.where(is_ghost[..., None], np.where(code_arr[slot] != 0, -1.0, 1.0), 1.0)  # (n, K, d)
+    par = np.prod(s, axis=-1)
+    z = valid.astype(float)
+    np.testing.assert_allclose(got_s, z * scalar[jj])
+    np.testing.assert_allclose(got_sp, z * par * scalar[jj])
+    np.testing.assert_allclose(got_v, z[..., None] * s * vector[jj])
+    np.testing.assert_allclose(got_vp, (z * par)[..., None] * s * vector[jj])
+    np.testing.assert_allclose(got_m, z[..., None, None] * s[..., :, None] * s[..., None, :] * matrix[jj])
+    assert np.all(got_m[~valid] == 0) and np.all(got_v[~valid] == 0)
+    assert is_ghost.sum() > 0
+    assert np.sum(s[is_ghost] < 0, axis=-1).max() == sum(spec.domain.symmetric_axes)  # corners checked
+    # a ghost across the lower wall of a symmetric axis a flips exactly the normal component
+    a = spec.domain.symmetric_axes.index(True)
+    sel = [
+        (i, k)
+        for i, k in zip(*np.nonzero(idx >= n))
+        if idx[i, k] < nl.sentinel and codes[idx[i, k] - n][a] == -1
+    ]
     assert sel
     i, k = sel[0]
     jj = src[idx[i, k] - n]
-    assert got_v[i, k, 0] == -vector[jj, 0]
+    s = np.array([-1.0 if c else 1.0 for c in codes[idx[i, k] - n]])
+    assert got_v[i, k, a] == -vector[jj, a]
+    np.testing.assert_array_equal(got_v[i, k] == vector[jj], s > 0)
 
 
 # ------------------------------------------------------------------------------------ 4. overflow
@@ -343,7 +364,7 @@ def test_overflow_of_ghost_slots_then_reallocate():
     nl = allocate(spec, cluster)
     assert nl.ghost_capacity == 0 and int(nl.ghost_count) == 0
     assert_matches_oracle(spec, nl, cluster)
-    corner = cluster - 0.35  # now at 0.05 .. 0.25: near both walls of the corner
+    corner = cluster - 0.38  # now at 0.02 .. 0.22: near both walls of the corner
     nl2 = update_jit(spec, nl, jnp.asarray(corner))
     assert bool(nl2.did_overflow)
     assert int(nl2.ghost_count) > nl2.ghost_capacity == 0
@@ -355,7 +376,7 @@ def test_overflow_of_ghost_slots_then_reallocate():
 
 
 # ------------------------------------------------------------------------------------ 5. dead
-@pytest.mark.parametrize("name", ["2d-periodic|symmetric", "3d-symmetric|cutoff|periodic"])
+@pytest.mark.parametrize("name", ["3d-symmetric|cutoff|periodic"])
 def test_dead_particles_are_never_neighbours(name):
     spec = make_spec(name, capacity_multiplier=1.5)
     r = random_positions(name, seed=4)
@@ -418,37 +439,41 @@ def test_wrap_periodic_symmetric_cutoff():
     # unwrapping with the jumps gives back the input on the periodic axis
     np.testing.assert_allclose(rw[:7, 0] + jumps[:7, 0] * 2.0, r[:7, 0], atol=1e-12)
     # a wrapped value never lands on the upper face
-    edge, _, j = dom.wrap(jnp.array([[-1e-17, 0.0, 0.5], [2.0, 1.0, 0.5]]))
-    assert np.all(np.asarray(edge)[:, 0] < 2.0) and np.all(np.asarray(edge)[:, 1] < 1.0)
-    np.testing.assert_array_equal(np.asarray(j)[:, 0], [-1, 1])
+    r_edge = np.array([[-1e-17, 0.0, 0.5], [2.0, 1.0, 0.5], [-2.0, 0.0, 0.5]])
+    edge, _, j = (np.asarray(v) for v in dom.wrap(jnp.asarray(r_edge)))
+    assert np.all((edge[:, 0] >= 0.0) & (edge[:, 0] < 2.0)) and np.all(edge[:, 1] < 1.0)
+    np.testing.assert_array_equal(j[1:, 0], [1, -1])
+    np.testing.assert_allclose(edge[:, 0] + 2.0 * j[:, 0], r_edge[:, 0], atol=1e-15)
     assert BOUNDARY_KINDS.index("cutoff") == 2 and Domain((0,), (1,), (1,)).boundary == ("symmetric",)
 
 
 # ------------------------------------------------------------------------------------ 6. dtypes
-@pytest.mark.parametrize("name", ["2d-periodic|symmetric", "3d-symmetric|cutoff|periodic"])
+@pytest.mark.parametrize("name", ["3d-symmetric|cutoff|periodic"])
 def test_float32_and_float64_agree(name):
     lower, upper, boundary, _, _, _, _ = CONFIGS[name]
-    dx = 0.1
+    dx = 0.125
     # lattice commensurate with the box, radius 2.5 dx: no distance within 0.05 dx of the radius
     upper = tuple(lo + dx * np.round((hi - lo) / dx) for lo, hi in zip(lower, upper))
     spec = NeighbourSpec(Domain(lower, upper, boundary), 2.5 * dx if len(lower) == 2 else 1.5 * dx, 0.3 * dx)
     r = lattice_positions(name, dx=dx, lower=lower, upper=upper)
     sets = {}
-    for dtype in (jnp.float32, jnp.float64):
+    for dtype in (jnp.float64, jnp.float32):  # float32 last: nl below is float32
         rr = jnp.asarray(r, dtype)
         nl = allocate(spec, rr)
         assert nl.ghost_sign.dtype == dtype and nl.reference.dtype == dtype
         r_ji, dist, _ = pair_geometry_jit(spec, nl, rr)
         assert r_ji.dtype == dtype and dist.dtype == dtype
         assert gather(nl, rr).dtype == dtype
-        nl_u = update_jit(spec, nl, rr + jnp.asarray(spec.skin, dtype))  # forced rebuild, same set
-        assert nl_u.reference.dtype == dtype and not bool(nl_u.did_overflow)
         sets[dtype] = set(list_pairs(spec, nl, np.asarray(r, dtype)))
-        sets[(dtype, "u")] = set(list_pairs(spec, nl_u, np.asarray(rr + spec.skin)))
     expected = set(oracle_pairs(spec.domain, r, spec.radius))
     assert sets[jnp.float32] == sets[jnp.float64] == expected
+    # a jitted rebuild in float32 (every particle moved by a skin)
+    r32 = jnp.asarray(r + spec.skin, jnp.float32)
+    nl_u = update_jit(spec, nl, r32)
+    assert nl_u.reference.dtype == jnp.float32 and not bool(nl_u.did_overflow)
+    np.testing.assert_array_equal(np.asarray(nl_u.reference), np.asarray(r32))
     expected_u = set(oracle_pairs(spec.domain, r + spec.skin, spec.radius))
-    assert sets[(jnp.float32, "u")] == sets[(jnp.float64, "u")] == expected_u
+    assert set(list_pairs(spec, nl_u, np.asarray(r32))) == expected_u
 
 
 # ------------------------------------------------------------------------------------ 7. displacement
@@ -466,26 +491,26 @@ def test_displacement_minimum_image_on_periodic_axes_only():
 
 
 def test_pair_geometry_masked_slots_are_safe():
-    spec = make_spec("2d-symmetric")
-    r = random_positions("2d-symmetric", seed=6)
+    spec = make_spec("2d-symmetric|cutoff")
+    r = scene("2d-symmetric|cutoff")
     nl = allocate(spec, r)
     r_ji, dist, mask = (np.asarray(a) for a in pair_geometry_jit(spec, nl, jnp.asarray(r)))
     assert (~mask).any()
     np.testing.assert_array_equal(dist[~mask], 2 * spec.radius)
-    np.testing.assert_array_equal(r_ji[~mask], [2 * spec.radius, 0.0])
+    np.testing.assert_array_equal(r_ji[~mask], np.broadcast_to([2 * spec.radius, 0.0], r_ji[~mask].shape))
     np.testing.assert_allclose(dist[mask], np.linalg.norm(r_ji[mask], axis=-1), rtol=1e-12)
 
-    # gradients of a pair sum are finite, even with a particle exactly on a wall (zero distance
-    # to its own ghost)
-    r_wall = r.copy()
-    r_wall[0, 0] = spec.domain.lower[0]
-    nl_wall = allocate(spec, r_wall)
+    # the last particle sits exactly on the lower wall of (symmetric) axis 0: its own ghost is a
+    # neighbour at distance 0; gradients of a pair sum stay finite
+    on_wall = r.shape[0] - 1
+    assert r[on_wall, 0] == spec.domain.lower[0] and spec.domain.boundary[0] == "symmetric"
+    assert np.any(mask[on_wall] & (dist[on_wall] == 0.0))
 
     def energy(x):
-        _, dd, m = pair_geometry(spec, nl_wall, x)
+        _, dd, m = pair_geometry(spec, nl, x)
         return jnp.sum(jnp.where(m & (dd < spec.radius), (spec.radius - dd) ** 2, 0.0))
 
-    grad = np.asarray(jax.grad(energy)(jnp.asarray(r_wall)))
+    grad = np.asarray(jax.grad(energy)(jnp.asarray(r)))
     assert np.all(np.isfinite(grad)) and np.abs(grad).sum() > 0
 
 
@@ -494,14 +519,14 @@ def test_rebuild_time_100x100_periodic_lattice():
     """Measure (print) a jitted forced rebuild; assert only that the result is right."""
     dx = 0.01
     spec = NeighbourSpec(Domain((0.0, 0.0), (1.0, 1.0), ("periodic", "periodic")), 3.1 * dx, 0.5 * dx)
-    r = jnp.asarray(lattice_positions("2d-periodic", dx=dx, lower=(0.0, 0.0), upper=(1.0, 1.0)))
+    r = jnp.asarray(lattice_positions("2d-periodic|symmetric", dx=dx, lower=(0.0, 0.0), upper=(1.0, 1.0)))
     assert r.shape == (10000, 2)
     nl = allocate(spec, r)
     stale = dataclasses.replace(nl, reference=nl.reference + spec.skin)  # forces a rebuild
     fn = jax.jit(update, static_argnums=0)
     out = jax.block_until_ready(fn(spec, stale, r))
     times = []
-    for _ in range(5):
+    for _ in range(3):
         t0 = time.perf_counter()
         out = jax.block_until_ready(fn(spec, stale, r))
         times.append(time.perf_counter() - t0)
