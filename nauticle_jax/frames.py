@@ -26,6 +26,7 @@ import numpy as np
 
 from sfl.evaluator import evaluate_expression
 
+from . import xla
 from .context import SceneContext
 from .program import Program
 from .state import State
@@ -148,14 +149,15 @@ class FrameRunner:
         self.recorder = Recorder(program)
         self.rows = steps_per_frame or 256
         self.padded = padded
-        self._fixed = jax.jit(self._frame_fixed)
-        self._variable = jax.jit(self._frame_variable)
+        self._fixed = xla.jit(self._frame_fixed)
+        self._variable = xla.jit(self._frame_variable)
 
     # --- traced frame functions ------------------------------------------------------------
     def _frame_fixed(self, params, state, dts, active, t_end):
         prog = self.program
         frozen = prog.frozen(params)
         consts = prog.constants(params)
+        state = self._frame_start(state, frozen)
         bufs = self.recorder.empty(params, state, frozen, dts.shape[0])
         n_active = jnp.sum(active)
 
@@ -185,6 +187,7 @@ class FrameRunner:
         prog = self.program
         frozen = prog.frozen(params)
         consts = prog.constants(params)
+        state = self._frame_start(state, frozen)
         bufs = self.recorder.empty(params, state, frozen, rows_hint.shape[0])
         t_end = jnp.asarray(t_end, prog.dtype)
 
@@ -211,6 +214,11 @@ class FrameRunner:
         ok = all_finite(prog, state) & landed
         state = state.replace(substeps=jnp.zeros((), jnp.int32))
         return state, bufs, ok, self._overflow(state)
+
+    def _frame_start(self, state: State, frozen) -> State:
+        if self.program.interactions is None:
+            return state
+        return self.program.interactions.frame_start(state, {**frozen, **state.fields})
 
     def _overflow(self, state: State):
         if self.program.interactions is None:

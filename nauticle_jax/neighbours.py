@@ -64,7 +64,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from jax_md import partition
+from ._jaxmd import partition
 
 from .domain import Domain
 
@@ -710,3 +710,33 @@ def gather(nl: NeighbourList, values, parity: bool = False) -> jax.Array:
         ghost = ghost * par.reshape((-1,) + (1,) * len(tshape))
     ext = jnp.concatenate([values, ghost, jnp.zeros((1,) + tshape, values.dtype)])
     return ext[nl.idx]
+
+
+def rebuild(spec: NeighbourSpec, nl: NeighbourList, r, alive=None) -> NeighbourList:
+    """Rebuild neighbours and ghosts now, at fixed capacity (jittable; no skin test).
+
+    The run loop calls this at the start of every frame, so a resumed run starts each frame
+    from exactly the list an uninterrupted run has there.
+    """
+    r = lax.stop_gradient(jnp.asarray(r, nl.reference.dtype))
+    return _rebuild(spec, nl, r, _alive_mask(alive, r.shape[0]))
+
+
+def allocate_sized(spec: NeighbourSpec, r, alive, capacity: int, ghost_capacity: int,
+                   cell_capacity: int | None) -> NeighbourList:
+    """A list with the given buffer sizes (host side), e.g. to resume with a run's capacities.
+
+    ``did_overflow`` is set if the sizes are too small for ``r``; then use :func:`allocate`.
+    """
+    r = lax.stop_gradient(_check_positions(spec, r))
+    alive = _alive_mask(alive, r.shape[0])
+    n, d = r.shape
+    sentinel = n + ghost_capacity
+    empty = NeighbourList(
+        idx=jnp.full((n, capacity), sentinel, jnp.int32),
+        ghost_src=jnp.full((ghost_capacity,), sentinel, jnp.int32),
+        ghost_sign=jnp.ones((ghost_capacity, d), r.dtype),
+        ghost_offset=jnp.zeros((ghost_capacity, d), r.dtype),
+        reference=r, alive=alive, ghost_count=jnp.zeros((), jnp.int32),
+        did_overflow=jnp.zeros((), bool), cell_capacity=cell_capacity)
+    return jax.jit(functools.partial(rebuild, spec))(empty, r, alive)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sfl import Expression, parse
+from sfl import Expression, parse, to_text
 from sfl.ast import Name
 from sfl.errors import SFLArgumentError, UnknownSymbolError, did_you_mean
 from sfl.registry import Registry
@@ -144,6 +144,7 @@ class Setup:
     variable_exprs: dict[str, Text]
     field_exprs: dict[str, Text]
     static_values: dict[str, np.ndarray] = field(default_factory=dict)
+    skin: float | None = None             # domain.skin (None: a fraction of the radius)
 
 
 def _names(expr: Expression) -> set[str]:
@@ -338,7 +339,7 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
                 random |= spec.random
                 eq_nbrs |= spec.needs_neighbours
                 if spec.kernel_arg is not None and spec.kernel_arg < len(call.args):
-                    kernels.add(str(call.args[spec.kernel_arg]))
+                    kernels.add(to_text(call.args[spec.kernel_arg]))
                 for i in spec.history_args:
                     arg = call.args[i] if i < len(call.args) else None
                     if isinstance(arg, Name):
@@ -411,7 +412,7 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
             raise c.value.at.error(f"constant '{c.name}' is NaN (not a number): check "
                                    f"'{c.value.text}' (e.g. sqrt or log of a negative number)")
 
-    domain = cell_size = None
+    domain = cell_size = skin = None
     positions = gid = None
     dim = None
     n = 0
@@ -422,6 +423,11 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
         values_with_units = dict(values)
         values_with_units.update(unit_vectors(dim, np.float64))
         host.values = values_with_units
+        if case.domain.skin is not None:
+            host.purpose = "the skin"
+            skin = _scalar(host.evaluate(case.domain.skin), case.domain.skin.at, "skin")
+            if not skin >= 0:
+                raise case.domain.skin.at.error(f"skin must not be negative, got {skin:g}")
         host.purpose = "a grid"
         positions, gid = _grids(case, host, dim, domain)
         n = len(positions)
@@ -502,7 +508,7 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
                   params=params, constant_exprs=const_expr,
                   variable_exprs={v.name: v.value for v in variables},
                   field_exprs={f.name: f.value for f in case.fields},
-                  static_values={c: values[c] for c in static})
+                  static_values={c: values[c] for c in static}, skin=skin)
     return plan, setup
 
 

@@ -295,13 +295,11 @@ class Program:
     def _restrict(self, r, alive):
         """Keep positions inside the domain after ``r`` is assigned (wrap, reflect, cut off)."""
         domain = self.plan.domain
-        if domain is None:
+        if domain is None or (alive is None and all(k == "cutoff" for k in domain.boundary)):
             return r, alive
-        if all(k == "cutoff" for k in domain.boundary) and alive is None:
-            return r, alive
-        r2, alive2, _ = domain.wrap(r, alive if alive is not None else
-                                    jnp.ones((r.shape[0],), bool))
-        return r2, (alive2 if alive is not None else None)
+        r2 = r[:, None] if self.plan.dim == 1 else r
+        r2, alive2, _ = domain.wrap(r2, alive)
+        return (r2[:, 0] if self.plan.dim == 1 else r2), (alive2 if alive is not None else None)
 
     def step(self, params, state: State, dt=None, write_case=None, frozen=None,
              constants=None) -> State:

@@ -15,11 +15,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .errors import DivergenceError, ResumeError
+from . import xla
+from .errors import CapacityError, DivergenceError, ResumeError
 from .frames import FrameRunner, fixed_steps, output_times
 from .output import (H5_NAME, H5Store, SeriesWriter, key_from_array, key_to_array,
                      read_checkpoint, scene_attrs, write_vtk)
 from .state import State
+
+
+MAX_REALLOCATIONS = 8
 
 
 @dataclass
@@ -33,6 +37,7 @@ class FrameInfo:
     total_steps: int
     frame_seconds: float
     elapsed: float
+    state: Any = None           # the state at the end of the frame (on the device)
 
 
 @dataclass
@@ -188,7 +193,7 @@ class Runner:
     def diagnose(self, start: State, t_start: float, t_end: float) -> tuple:
         """Replay a frame step by step to find the first non-finite value."""
         prog = self.program
-        step = jax.jit(lambda p, s, dt, wc: prog.step(p, s, dt, wc))
+        step = xla.jit(lambda p, s, dt, wc: prog.step(p, s, dt, wc))
         state = start
         t = t_start
         dts = fixed_steps(t_start, t_end, self.plan.dt) if self.plan.dt_mode == "fixed" else None
@@ -236,7 +241,14 @@ class Runner:
             for t_end in times:
                 tick = wallclock.perf_counter()
                 res = runner.run_frame(self.params, state, t, t_end)
+                retries = 0
                 while res.overflow:
+                    retries += 1
+                    if retries > MAX_REALLOCATIONS:
+                        raise CapacityError(
+                            f"the neighbour list overflowed {MAX_REALLOCATIONS} times in the frame "
+                            f"ending at t = {t_end:g}; particles are clumping, which usually "
+                            "means the scene is unstable")
                     state = prog.interactions.reallocate(state, prog.all_fields(self.params,
                                                                                state))
                     runner = self._frame_runner(t, [x for x in times if x >= t_end])
@@ -258,7 +270,7 @@ class Runner:
                 if self.progress is not None:
                     now = wallclock.perf_counter()
                     self.progress(FrameInfo(index, t, plan.simulated_time, res.steps, total_steps,
-                                            now - tick, now - started))
+                                            now - tick, now - started, state))
                 if plan.run_condition is not None and not self.scene.evaluate_global(
                         plan.run_condition, state, self.params):
                     break

@@ -431,12 +431,18 @@ CASES: dict[str, Callable] = {
 # names with their own tests below (randomness, reductions over particles, history)
 SPECIAL = {"rand", "urand", "nrand", "lnrand", "fsum", "fmean", "fmin", "fmax",
            "corrector", "verlet_v"}
-REGISTERED = sorted(set(REG.functions) | set(REG.operators))
+REGISTERED = sorted((set(REG.functions) | set(REG.operators))
+                    - {n for n, spec in REG.functions.items() if spec.needs_neighbours})
+
+
+# operators that sum over neighbours need a particle scene: tests/operators/test_sph.py
+# compares every one of them with a brute-force NumPy implementation
+NEIGHBOUR_OPERATORS = {n for n, spec in REG.functions.items() if spec.needs_neighbours}
 
 
 def test_every_registered_name_is_tested():
     tested = set(CASES) | SPECIAL
-    registered = set(REG.functions) | set(REG.operators)
+    registered = (set(REG.functions) | set(REG.operators)) - NEIGHBOUR_OPERATORS
     assert tested - registered == set(), "tests for names that are not registered"
     assert registered - tested == set(), "registered names without a NumPy test"
     assert not set(CASES) & SPECIAL

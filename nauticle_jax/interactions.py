@@ -1,0 +1,231 @@
+"""Neighbours inside a step: the engine side of :class:`operators.pairs.PairSource`.
+
+:class:`Interactions` is static (built once per scene from the Plan): the neighbour spec
+(domain, radius, skin) and the host-side allocation. :class:`PairContext` lives for one
+traced step: it holds the neighbour list and positions, computes the pair geometry once,
+kernel terms once per (kernel, radius), and refreshes them after ``r`` is assigned (the
+list itself is rebuilt only when a particle moved more than ``skin/2``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from operators.pairs import SELF_DISTANCE, KernelTerms
+from sfl import Val
+from sfl.ast import Expression, Name
+from sfl.evaluator import evaluate_expression
+
+from . import neighbours as nb
+from .errors import CapacityError, CaseError
+from .hostcontext import HostContext
+from .state import State
+
+DEFAULT_SKIN_FRACTION = 0.1
+GROWTH = 1.5  # buffers grow at least this much after an overflow
+
+
+def _as_2d(r, dim):
+    return r[:, None] if dim == 1 else r
+
+
+@dataclass
+class PairContext:
+    """Per-step neighbourhood (see module docstring); implements ``PairSource``."""
+
+    owner: "Interactions"
+    nl: nb.NeighbourList
+    r: jax.Array                   # (N, d)
+    alive: jax.Array | None
+    dim: int
+    moved: bool = False
+    _geometry: tuple | None = None
+    _kernels: dict = field(default_factory=dict)   # key -> (names it depends on, KernelTerms)
+
+    # --- PairSource --------------------------------------------------------------------------
+    def positions(self) -> jax.Array:
+        return self.r
+
+    def geometry(self):
+        if self.moved:
+            self.nl = nb.update(self.owner.spec, self.nl, self.r, self.alive)
+            self.moved = False
+            self._geometry = None
+        if self._geometry is None:
+            r_ji, dist, mask = nb.pair_geometry(self.owner.spec, self.nl, self.r)
+            valid = mask & (dist > SELF_DISTANCE)
+            self._geometry = (r_ji, dist, valid)
+        return self._geometry
+
+    def gather(self, values, parity=False):
+        self.geometry()
+        return nb.gather(self.nl, values, parity)
+
+    def is_asymmetric(self, name: str) -> bool:
+        return name in self.owner.asymmetric
+
+    def kernel_terms(self, kernel, h: Val, key: str) -> KernelTerms:
+        cache_key = (kernel.id, key, h.per_particle)
+        hit = self._kernels.get(cache_key)
+        if hit is not None:
+            return hit[1]
+        r_ji, dist, valid = self.geometry()
+        dtype = dist.dtype
+        if h.per_particle:
+            h_i = jnp.asarray(h.data, dtype)
+            h_ij = 0.5 * (h_i[:, None] + self.gather(h_i))
+            w0 = kernel.value(jnp.zeros_like(h_i), h_i)
+        else:
+            h_ij = jnp.asarray(h.data, dtype)
+            w0 = kernel.value(jnp.zeros((), dtype), h_ij)
+        inside = valid & (dist < h_ij)
+        w = jnp.where(inside, kernel.value(dist, h_ij), 0.0)
+        safe = jnp.where(inside, dist, 1.0)
+        f = jnp.where(inside, kernel.derivative(dist, h_ij) / safe, 0.0)
+        terms = KernelTerms(h_ij=h_ij, inside=inside, W=w, F=f, W0=w0)
+        names = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", key))
+        self._kernels[cache_key] = (names, terms)
+        return terms
+
+    # --- engine hooks -------------------------------------------------------------------------
+    def assigned(self, name: str, fields, alive) -> None:
+        """An equation assigned ``name``: drop what depended on it."""
+        if name == "r":
+            self.r = _as_2d(fields["r"], self.dim)
+            self.alive = alive
+            self.moved = True
+            self._geometry = None
+            self._kernels.clear()
+            return
+        self._kernels = {k: v for k, v in self._kernels.items() if name not in v[0]}
+
+    def final_list(self) -> nb.NeighbourList:
+        """The neighbour list for the state after the step."""
+        if self.moved:
+            self.nl = nb.update(self.owner.spec, self.nl, self.r, self.alive)
+            self.moved = False
+        return self.nl
+
+
+class Interactions:
+    """Static neighbour configuration of a scene, and the hooks the Program calls."""
+
+    capacity_multiplier = 1.25  # head-room of freshly allocated buffers over the measured need
+
+    def __init__(self, program):
+        plan = program.plan
+        self.program = program
+        self.plan = plan
+        if plan.domain is None:
+            raise CaseError("neighbour operators need a particle_system with a domain")
+        self.dim = plan.dim
+        self.radius, self.radius_note = self._radius(program)
+        cell = min(plan.cell_size)
+        if self.radius > cell * (1 + 1e-9):
+            raise CaseError(
+                f"the largest interaction radius {self.radius:g} exceeds the smallest cell size "
+                f"{cell:g}: cell_size must be at least the largest radius an operator uses",
+                hint="increase domain.cell_size (and minimum/maximum, which are in cell units)")
+        skin = program.setup.skin
+        self.skin = DEFAULT_SKIN_FRACTION * self.radius if skin is None else skin
+        try:
+            self.spec = nb.NeighbourSpec(plan.domain, self.radius, self.skin,
+                                         self.capacity_multiplier)
+        except ValueError as err:
+            raise CaseError(f"{err}", hint="enlarge the periodic domain or reduce the radius "
+                            "(or domain.skin)") from None
+        self.asymmetric = {f.name for f in plan.fields if not f.symmetric}
+
+    def _radius(self, program):
+        """The largest radius argument, evaluated before the run when it uses only constants."""
+        plan, setup = self.plan, program.setup
+        host = HostContext(program.registry, np.float64, setup.constant_values, {}, "a radius")
+        radii, unknown = [], []
+        for eq in plan.equations:
+            for call in eq.rhs.calls() + (eq.condition.calls() if eq.condition else []):
+                spec = program.registry.function(call.func)
+                if spec is None or spec.radius_arg is None or spec.radius_arg >= len(call.args):
+                    continue
+                node = call.args[spec.radius_arg]
+                names = {n.id for n in node.walk() if isinstance(n, Name)}
+                if names <= set(setup.constant_values) | set(program.registry.constants):
+                    val = evaluate_expression(Expression(eq.rhs.text, node), host, where=eq.where)
+                    radii.append(float(np.max(val.static)))
+                else:
+                    unknown.append(str(node))
+        cell = min(plan.cell_size)
+        if unknown or not radii:
+            return cell, (f"radius {', '.join(unknown)} varies per particle: neighbours are "
+                          f"searched within the cell size {cell:g}")
+        return max(radii), f"largest radius {max(radii):g} (cell size {cell:g})"
+
+    # --- host side ------------------------------------------------------------------------------
+    def attach(self, state: State, fields, sizes: tuple | None = None) -> State:
+        """Allocate a neighbour list for ``state`` (host side; sizes from the data or given)."""
+        r = _as_2d(jnp.asarray(fields["r"]), self.dim)
+        if sizes is not None:
+            nl = nb.allocate_sized(self.spec, r, state.alive, *sizes)
+            if not bool(nl.did_overflow):
+                return state.replace(neighbours=nl)
+        return state.replace(neighbours=nb.allocate(self.spec, r, state.alive))
+
+    def reallocate(self, state: State, fields) -> State:
+        """A bigger list after an overflow, for redoing the frame from its start state.
+
+        Every buffer grows to at least ``GROWTH`` times its old size (the need measured at
+        the frame's start may be smaller than what the frame reached).
+        """
+        old_k, old_g, old_cell = self.sizes(state)
+        r = _as_2d(jnp.asarray(fields["r"]), self.dim)
+        measured = nb.allocate(self.spec, r, state.alive)
+        k = max(measured.capacity, math.ceil(old_k * GROWTH))
+        g = max(measured.ghost_capacity, math.ceil(old_g * GROWTH))
+        cell = measured.cell_capacity
+        if cell is not None and old_cell is not None:
+            cell = max(cell, math.ceil(old_cell * GROWTH))
+        n_ext = r.shape[0] + g
+        k = min(k, n_ext - 1 if cell is None else min(n_ext - 1, 3 ** max(2, self.dim) * cell))
+        if (k, g, cell) == (old_k, old_g, old_cell):
+            raise CapacityError(
+                f"the neighbour list cannot grow beyond {k} neighbours per particle; "
+                "particles are clumping, which usually means the scene is unstable")
+        return state.replace(neighbours=nb.allocate_sized(self.spec, r, state.alive, k, g, cell))
+
+    def sizes(self, state: State) -> tuple[int, int, int | None]:
+        """(K, G, cell capacity) of the state's list, for checkpoints."""
+        nl = state.neighbours
+        return nl.capacity, nl.ghost_capacity, nl.cell_capacity
+
+    def overflowed(self, state: State):
+        return state.neighbours.did_overflow
+
+    def describe(self) -> list[str]:
+        """Lines for ``nauticle plan``."""
+        return [f"{self.radius_note}; skin {self.skin:g} (rebuilt when a particle moved more "
+                f"than skin/2{'' if self.plan.r_assigned else '; r never moves: built once'})",
+                "dense (N, K) neighbour indices from jax-md; capacity checked once per frame"]
+
+    # --- traced hooks ---------------------------------------------------------------------------
+    def frame_start(self, state: State, fields) -> State:
+        """Rebuild at the start of a frame (a resumed run then matches an uninterrupted one)."""
+        if not self.plan.r_assigned:
+            return state
+        r = _as_2d(fields["r"], self.dim)
+        return state.replace(neighbours=nb.rebuild(self.spec, state.neighbours, r, state.alive))
+
+    def begin(self, state: State, fields) -> PairContext:
+        return PairContext(self, state.neighbours, _as_2d(fields["r"], self.dim), state.alive,
+                           self.dim)
+
+    def after_assign(self, pc: PairContext, eq, fields, alive) -> PairContext:
+        pc.assigned(eq.lhs, fields, alive)
+        return pc
+
+    def finish(self, pc: PairContext) -> nb.NeighbourList:
+        return pc.final_list()

@@ -1,0 +1,157 @@
+"""The lifting helper of every neighbour operator: per-pair terms -> masked sum over neighbours.
+
+An interaction operator sees the neighbourhood of a step through a :class:`PairSource`
+(the engine implements it; see :mod:`nauticle_jax.interactions`):
+
+* ``geometry()``: ``r_ji = x_j - x_i`` ``(N, K, d)``, ``dist`` ``(N, K)`` and ``valid``
+  ``(N, K)`` (a real candidate, alive, and not the particle itself: ``dist > 1e-6``);
+* ``gather(values, parity)``: ``(N, *t) -> (N, K, *t)`` values at the neighbours, mirrored
+  across symmetric walls;
+* ``kernel_terms(kernel, h, key)``: the kernel quantities of one (kernel, radius) pair,
+  computed once per step and shared by every operator that uses them.
+
+Operators build per-pair contributions of shape ``(N, K, *t)`` and reduce them with
+:func:`neighbour_sum`. Dense ``(N, K)`` layouts are used throughout (on a CPU they ran about
+4x faster than a sparse pair list with ``segment_sum``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import jax
+import jax.numpy as jnp
+
+from sfl.ast import Name, Node
+from sfl.errors import ArgumentProblem
+from sfl.evaluator import Val, canonical_shape
+
+SELF_DISTANCE = 1e-6  # pairs closer than this are the particle itself (as the original)
+
+
+@dataclass(frozen=True)
+class KernelTerms:
+    """Kernel quantities for one (kernel, radius) on the current pairs.
+
+    ``h_ij`` the pair radius ``(h_i + h_j)/2`` (``(N, K)`` or a scalar); ``inside`` ``(N, K)``
+    valid pairs with ``dist < h_ij``; ``W`` the kernel and ``F = W'/dist`` (both 0 outside);
+    ``W0`` ``(N,)`` or scalar, the kernel at distance 0 with radius ``h_i`` (for self terms).
+    """
+
+    h_ij: Any
+    inside: jax.Array
+    W: jax.Array
+    F: jax.Array
+    W0: Any
+
+
+class PairSource(Protocol):
+    """What neighbour operators need from the engine (see module docstring)."""
+
+    dim: int
+
+    def geometry(self) -> tuple[jax.Array, jax.Array, jax.Array]: ...
+
+    def gather(self, values: jax.Array, parity: bool = False) -> jax.Array: ...
+
+    def kernel_terms(self, kernel, h: Val, key: str) -> KernelTerms: ...
+
+    def is_asymmetric(self, name: str) -> bool: ...
+
+    def positions(self) -> jax.Array: ...
+
+
+def source(ctx) -> PairSource:
+    """The context's neighbourhood, or a clear error where there is none."""
+    src = getattr(ctx, "interactions", None)
+    if src is None:
+        raise ArgumentProblem("this operator sums over neighbours and needs a particle scene "
+                              "(it cannot run in sfl.evaluate)", shape=False)
+    return src
+
+
+def neighbour_sum(inside: jax.Array, contribution: jax.Array) -> jax.Array:
+    """Masked sum over the neighbour axis: ``(N, K, *t) -> (N, *t)``."""
+    mask = inside.reshape(inside.shape + (1,) * (contribution.ndim - inside.ndim))
+    return jnp.sum(jnp.where(mask, contribution, jnp.zeros((), contribution.dtype)), axis=1)
+
+
+def pair(x: jax.Array, t: tuple[int, ...]) -> jax.Array:
+    """A per-pair scalar ``(N, K)`` (or scalar) shaped to multiply tensors ``(N, K, *t)``."""
+    x = jnp.asarray(x)
+    return x.reshape(x.shape + (1,) * len(t)) if x.ndim else x
+
+
+def as_vector(x: jax.Array, per_pair_ndim: int, dim: int) -> jax.Array:
+    """In 1-D a vector is a scalar: give it its trailing axis of length 1 back."""
+    if dim == 1 and x.ndim == per_pair_ndim:
+        return x[..., None]
+    return x
+
+
+def finish(ctx, data: jax.Array) -> Val:
+    """Per-particle result ``(N, *t)`` with the canonical tensor shape (e.g. (N,1) -> (N,))."""
+    t = canonical_shape(data.shape[1:])
+    return Val(jnp.asarray(data, ctx.dtype).reshape((data.shape[0],) + t), True)
+
+
+@dataclass(frozen=True)
+class Operand:
+    """An operand at the particles (``i``: ``(N, 1, *t)``) and at their neighbours (``j``).
+
+    Uniform operands (one value for all particles) are not gathered: both sides are the
+    value itself, broadcastable against ``(N, K, *t)``.
+    """
+
+    i: jax.Array
+    j: jax.Array
+    tshape: tuple[int, ...]
+    per_particle: bool = True
+
+    def own(self) -> jax.Array:
+        """The value at the particle itself: ``(N, *t)``, or the uniform value."""
+        return self.i[:, 0] if self.per_particle else self.i
+
+
+def operand(ctx, src: PairSource, val: Val, node: Node, vector: bool = False) -> Operand:
+    """Values of an SFL operand at i and at every neighbour j.
+
+    The position operand ``r`` is taken as ``x_j = x_i + r_ji`` (periodic-consistent); a
+    field declared ``symmetric: false`` flips sign across mirrored walls. With
+    ``vector=True`` a 1-D scalar gets its length-1 vector axis.
+    """
+    dim = src.dim
+    if isinstance(node, Name) and node.id == "r":
+        r_ji, _, _ = src.geometry()
+        xi = src.positions()[:, None, :]
+        return Operand(xi, xi + r_ji, (dim,), True)
+    if not val.per_particle:
+        data = jnp.asarray(val.data, ctx.dtype)
+        if vector:
+            data = as_vector(data, 0, dim)
+        return Operand(data, data, tuple(data.shape), False)
+    data = jnp.asarray(val.data, ctx.dtype)
+    parity = isinstance(node, Name) and src.is_asymmetric(node.id)
+    gathered = src.gather(data, parity)
+    xi = data[:, None]
+    if vector:
+        xi, gathered = as_vector(xi, 2, dim), as_vector(gathered, 2, dim)
+    return Operand(xi, gathered, tuple(xi.shape[2:]), True)
+
+
+def scalar_operand(ctx, src: PairSource, val: Val, node: Node, what: str) -> Operand:
+    """A scalar operand (mass, density, coefficient) at i and j; errors name ``what``."""
+    if val.tshape != ():
+        raise ArgumentProblem(f"{what} must be a scalar per particle", arg=None)
+    return operand(ctx, src, val, node)
+
+
+def static_int(val: Val, what: str) -> int:
+    """A value known before the run, as an int (kernel selectors)."""
+    if val.static is None:
+        raise ArgumentProblem(f"{what} must be known before the run", shape=False)
+    x = float(val.static.reshape(-1)[0])
+    if x != int(x):
+        raise ArgumentProblem(f"{what} must be an integer, got {x:g}", shape=False)
+    return int(x)

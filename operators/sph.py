@@ -1,0 +1,278 @@
+"""The SPH operator family of features §1.9: sph_S sph_X sph_I sph_G.. sph_D.. sph_L. sph_T sph_A.
+
+Notation: ``r_ji = x_j - x_i``, ``d = |r_ji|``, ``W' = dW/dr`` (negative), ``F = W'/d``,
+``V_j = m_j/rho_j``, ``h_ij = (h_i + h_j)/2``; a neighbour counts when ``1e-6 < d < h_ij``
+(``sph_S`` adds the particle itself). Every operator is a masked sum of per-pair terms built
+with :mod:`operators.pairs`.
+
+Signatures: ``op(A, m, rho, kernel, h)``; ``sph_L1``, ``sph_T`` and ``sph_A1`` take a leading
+``B``. Differences from the original: ``sph_T`` honours its reference distance ``B``
+(hard-coded to 1.0 in the original since 2021, where it made the shifting term vanish).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from sfl.ast import to_text
+from sfl.errors import ArgumentProblem
+from sfl.evaluator import describe_shape
+from sfl.registry import FunctionSpec, Registry
+
+from .kernels import kernel_by_id
+from .pairs import finish, neighbour_sum, operand, pair, scalar_operand, source, static_int
+
+FIVE = "A, m, rho, kernel, h"
+SIX = "B, A, m, rho, kernel, h"
+
+
+class _Pairs:
+    """Everything one SPH call needs, gathered once: operands, kernel terms, geometry."""
+
+    def __init__(self, ctx, call, args, lead: int, vector: bool = False):
+        self.ctx = ctx
+        src = self.src = source(ctx)
+        a, m, rho, kern, h = args[lead:]
+        nodes = call.args[lead:]
+        kid = static_int(kern, "the kernel")
+        try:
+            kernel = kernel_by_id(kid)
+        except ValueError as err:
+            raise ArgumentProblem(str(err), arg=lead + 3, shape=False) from None
+        if kernel.dim != src.dim:
+            raise ArgumentProblem(f"kernel {kernel.name} is {kernel.dim}-D but the scene is "
+                                  f"{src.dim}-D", arg=lead + 3, shape=False)
+        if h.tshape != ():
+            raise ArgumentProblem("the radius h must be a scalar", arg=lead + 4)
+        self.kernel = kernel
+        self.terms = src.kernel_terms(kernel, h, to_text(nodes[4]))
+        self.r_ji, self.dist, _ = src.geometry()
+        self.A = operand(ctx, src, a, nodes[0], vector=vector)
+        self.m = scalar_operand(ctx, src, m, nodes[1], "the mass m")
+        self.rho = scalar_operand(ctx, src, rho, nodes[2], "the density rho")
+        self.inside = self.terms.inside
+        self.lead_args = (args[:lead], call.args[:lead])
+
+    def volume_j(self):
+        """m_j / rho_j per pair."""
+        return self.m.j / self.rho.j
+
+    def sum(self, contribution):
+        return finish(self.ctx, neighbour_sum(self.inside, contribution))
+
+
+def _check(op, what, tshape, allowed):
+    if tshape not in allowed:
+        raise ArgumentProblem(f"{op} needs {what}, not {describe_shape(tshape)}", arg=0)
+
+
+def _vector_shapes(dim):
+    return ((dim,),) if dim > 1 else ((1,), ())
+
+
+def sph_sample(ctx, call, args):
+    """sph_S: sum_j A_j V_j W_ij plus the particle's own A_i V_i W(0, h_i)."""
+    p = _Pairs(ctx, call, args, 0)
+    t = p.A.tshape
+    total = neighbour_sum(p.inside, p.A.j * pair(p.volume_j() * p.terms.W, t))
+    own = p.m.own() / p.rho.own() * p.terms.W0            # (N,) or a scalar
+    own = jnp.broadcast_to(own, total.shape[:1])
+    return finish(ctx, total + p.A.own() * pair(own, t))
+
+
+def sph_xsample(ctx, call, args):
+    """sph_X: sum_j (A_j - A_i) V_j W_ij (XSPH-type smoothing)."""
+    p = _Pairs(ctx, call, args, 0)
+    t = p.A.tshape
+    return p.sum((p.A.j - p.A.i) * pair(p.volume_j() * p.terms.W, t))
+
+
+def sph_inertia(ctx, call, args):
+    """sph_I: sum_j (A_j - A_i)(A_j - A_i)^T V_j W_ij (second moment; A = r gives the tensor)."""
+    p = _Pairs(ctx, call, args, 0)
+    t = p.A.tshape
+    dA = p.A.j - p.A.i
+    if t == ():
+        return p.sum(dA * dA * p.volume_j() * p.terms.W)
+    _check("sph_I", "a scalar or a vector", t, ((p.src.dim,),))
+    outer = dA[..., :, None] * dA[..., None, :]
+    return p.sum(outer * pair(p.volume_j() * p.terms.W, (1, 1)))
+
+
+def _gradient(kind):
+    def impl(ctx, call, args):
+        p = _Pairs(ctx, call, args, 0)
+        dim = p.src.dim
+        t = p.A.tshape
+        if t not in ((),) + _vector_shapes(dim):
+            raise ArgumentProblem(f"{call.func} needs a scalar or a vector operand, not "
+                                  f"{describe_shape(t)}", arg=0)
+        x, w = _combination(kind, p)
+        coef = -w * p.terms.F                         # (N, K)
+        if t == ():
+            return p.sum(pair(x * coef, ())[..., None] * p.r_ji)
+        return p.sum(x[..., :, None] * p.r_ji[..., None, :] * pair(coef, (1, 1)))
+    return impl
+
+
+def _divergence(kind):
+    def impl(ctx, call, args):
+        p = _Pairs(ctx, call, args, 0, vector=True)
+        dim = p.src.dim
+        t = p.A.tshape
+        if t != (dim,) and t != (dim, dim):
+            raise ArgumentProblem(f"{call.func} needs a vector or a d x d matrix operand, not "
+                                  f"{describe_shape(t)} (use sph_G for a scalar)", arg=0)
+        x, w = _combination(kind, p)
+        coef = -w * p.terms.F
+        if t == (dim,):
+            return p.sum(jnp.sum(x * p.r_ji, axis=-1) * coef)
+        return p.sum(jnp.einsum("nkab,nkb->nka", x, p.r_ji) * pair(coef, (1,)))
+    return impl
+
+
+def _combination(kind, p):
+    """The operand combination X_ij and the volume weight w_ij of each G/D variant."""
+    Ai, Aj = p.A.i, p.A.j
+    t = p.A.tshape
+    if kind == "00":
+        return Aj - Ai, p.volume_j()
+    if kind == "01":
+        return Aj - Ai, p.m.j / p.rho.i
+    if kind == "10":
+        return Aj + Ai, p.volume_j()
+    if kind == "11":
+        x = Ai / pair(p.rho.i**2, t) + Aj / pair(p.rho.j**2, t)
+        return x, p.m.j * p.rho.i
+    return jnp.broadcast_to(Aj, jnp.broadcast_shapes(jnp.shape(Aj), jnp.shape(Ai))), \
+        p.volume_j()
+
+
+def sph_laplace0(ctx, call, args):
+    """sph_L0: sum_j 2 (A_i - A_j) V_j W'/d (Brookshaw/Morris Laplacian, any shape)."""
+    p = _Pairs(ctx, call, args, 0)
+    t = p.A.tshape
+    return p.sum((p.A.i - p.A.j) * pair(2 * p.volume_j() * p.terms.F, t))
+
+
+def sph_laplace1(ctx, call, args):
+    """sph_L1(B, A, ...): sum_j (B_i + B_j)/2 * 2 (A_i - A_j) V_j W'/d, i.e. div(B grad A)."""
+    p = _Pairs(ctx, call, args, 1)
+    (b,), (bnode,) = p.lead_args
+    B = scalar_operand(ctx, p.src, b, bnode, "the coefficient B")
+    t = p.A.tshape
+    return p.sum((p.A.i - p.A.j) * pair((B.i + B.j) * p.volume_j() * p.terms.F, t))
+
+
+def sph_laplace2(ctx, call, args):
+    """sph_L2: sum_j 2 A_j V_j W'/d."""
+    p = _Pairs(ctx, call, args, 0)
+    t = p.A.tshape
+    return p.sum(p.A.j * pair(2 * p.volume_j() * p.terms.F, t))
+
+
+def sph_tensile(ctx, call, args):
+    """sph_T(B, A, ...): Monaghan artificial stress -R r_ji m_j rho_i W'/d (W/W(B_ij))^4.
+
+    ``B`` is the reference distance (usually the particle spacing), averaged over the pair.
+    R: scalar A > 0 at both: 0.01 (A_i/rho_i^2 + A_j/rho_j^2); otherwise 0.2 (R_i + R_j) with
+    R_k = |A_k|/rho_k^2 where A_k < 0; vector A: per component R_k = -A_k/rho_k^2 where A_k > 0.
+    """
+    p = _Pairs(ctx, call, args, 1)
+    (b,), (bnode,) = p.lead_args
+    B = scalar_operand(ctx, p.src, b, bnode, "the reference distance B")
+    dim = p.src.dim
+    t = p.A.tshape
+    rho_i2, rho_j2 = p.rho.i**2, p.rho.j**2
+    if t == ():
+        Ai, Aj = p.A.i, p.A.j
+        both = (Ai > 0) & (Aj > 0)
+        Ri = jnp.where(Ai < 0, jnp.abs(Ai) / rho_i2, 0.0)
+        Rj = jnp.where(Aj < 0, jnp.abs(Aj) / rho_j2, 0.0)
+        R = jnp.where(both, 0.01 * (Ai / rho_i2 + Aj / rho_j2), 0.2 * (Ri + Rj))[..., None]
+    elif t == (dim,):
+        Ai, Aj = p.A.i, p.A.j
+        Ri = jnp.where(Ai > 0, -Ai / pair(rho_i2, t), 0.0)
+        Rj = jnp.where(Aj > 0, -Aj / pair(rho_j2, t), 0.0)
+        R = 0.2 * (Ri + Rj)
+    else:
+        raise ArgumentProblem(f"sph_T needs a scalar or a vector operand, not "
+                              f"{describe_shape(t)}", arg=1)
+    b_ij = 0.5 * (B.i + B.j)
+    ref = p.kernel.value(b_ij, p.terms.h_ij)
+    ratio = jnp.where(ref != 0, p.terms.W / jnp.where(ref != 0, ref, 1.0), 0.0)
+    f = ratio**4
+    coef = -(p.m.j * p.rho.i) * p.terms.F * f
+    return p.sum(R * p.r_ji * pair(coef, (1,)))
+
+
+def _avisc(p, dA):
+    dot = jnp.sum(dA * p.r_ji, axis=-1)
+    d2 = jnp.maximum(p.dist * p.dist, 1e-300)
+    coef = jnp.where(dot < 0, -dot * p.volume_j() * p.terms.F / d2, 0.0)
+    return p.sum(p.r_ji * pair(coef, (1,)))
+
+
+def sph_avisc0(ctx, call, args):
+    """sph_A / sph_A0: where (A_j - A_i).r_ji < 0: -r_ji ((A_j - A_i).r_ji) V_j W'/d^3."""
+    p = _Pairs(ctx, call, args, 0, vector=True)
+    if p.A.tshape != (p.src.dim,):
+        raise ArgumentProblem(f"{call.func} needs a vector operand (a velocity), not "
+                              f"{describe_shape(p.A.tshape)}", arg=0)
+    return _avisc(p, p.A.j - p.A.i)
+
+
+def sph_avisc1(ctx, call, args):
+    """sph_A1(B, A, ...): sph_A0 with A MUSCL-reconstructed along x (B: the x-slope of A)."""
+    p = _Pairs(ctx, call, args, 1, vector=True)
+    dim = p.src.dim
+    if p.A.tshape != (dim,):
+        raise ArgumentProblem(f"sph_A1 needs a vector operand, not "
+                              f"{describe_shape(p.A.tshape)}", arg=1)
+    (b,), (bnode,) = p.lead_args
+    B = operand(ctx, p.src, b, bnode, vector=True)
+    bi = B.i[..., 0] if B.tshape else B.i
+    rx = p.r_ji[..., 0]
+    slope = jnp.where(rx != 0, (p.A.j[..., 0] - p.A.i[..., 0]) / jnp.where(rx != 0, rx, 1.0), 0.0)
+    ratio = jnp.where(bi != 0, slope / jnp.where(bi != 0, bi, 1.0), 0.0)
+    limited = jnp.clip(ratio, 0.0, 1.0) * bi
+    half = pair(limited, (1,)) * p.r_ji / 2
+    a_left, a_right = p.A.i + half, p.A.j - half
+    return _avisc(p, a_right - a_left)
+
+
+TABLE = [
+    ("sph_S", FIVE, sph_sample, "SPH interpolation sum_j A_j V_j W (self included)", False),
+    ("sph_X", FIVE, sph_xsample, "XSPH smoothing sum_j (A_j - A_i) V_j W", False),
+    ("sph_I", FIVE, sph_inertia, "second moment sum_j (A_j-A_i)(A_j-A_i)^T V_j W", False),
+    ("sph_G00", FIVE, _gradient("00"), "gradient, difference form, V_j = m_j/rho_j", True),
+    ("sph_G01", FIVE, _gradient("01"), "gradient, difference form, m_j/rho_i", True),
+    ("sph_G10", FIVE, _gradient("10"), "gradient, sum form (A_j + A_i)", True),
+    ("sph_G11", FIVE, _gradient("11"),
+     "symmetric gradient rho_i sum m_j (A_i/rho_i^2 + A_j/rho_j^2) grad W (conserves momentum)",
+     True),
+    ("sph_G", FIVE, _gradient("plain"), "gradient, plain form sum_j A_j V_j grad W", True),
+    ("sph_D00", FIVE, _divergence("00"), "divergence, difference form", True),
+    ("sph_D01", FIVE, _divergence("01"), "divergence, difference form, m_j/rho_i", True),
+    ("sph_D10", FIVE, _divergence("10"), "divergence, sum form", True),
+    ("sph_D11", FIVE, _divergence("11"), "divergence, symmetric form", True),
+    ("sph_D", FIVE, _divergence("plain"), "divergence, plain form", True),
+    ("sph_L0", FIVE, sph_laplace0, "Laplacian sum_j 2 (A_i - A_j) V_j W'/d", True),
+    ("sph_L1", SIX, sph_laplace1, "variable-coefficient Laplacian div(B grad A)", True),
+    ("sph_L2", FIVE, sph_laplace2, "sum_j 2 A_j V_j W'/d", True),
+    ("sph_T", SIX, sph_tensile, "Monaghan artificial stress with reference distance B", True),
+    ("sph_A", FIVE, sph_avisc0, "artificial-viscosity term (bare)", True),
+    ("sph_A0", FIVE, sph_avisc0, "same as sph_A", True),
+    ("sph_A1", SIX, sph_avisc1, "artificial viscosity with a 1-D MUSCL reconstruction", True),
+]
+
+
+def register(reg: Registry) -> None:
+    """Add the SPH operators to ``reg``."""
+    for name, sig, fn, doc, _ in TABLE:
+        n_args = len(sig.split(","))
+        lead = n_args - 5
+        reg.register(FunctionSpec(
+            name, (n_args,), fn, doc, "sph", f"{name}({sig})", kind="special",
+            static_args=(lead + 3,), needs_neighbours=True, radius_arg=lead + 4,
+            kernel_arg=lead + 3))
