@@ -91,6 +91,33 @@ def main() -> None:
                       f"{row['E/E0 exact']:>8.5f} {abs(row['E/E0'] - row['E/E0 exact']):>8.5f} "
                       f"{row['Linf']:>8.4f} {row['L1']:>8.4f} {row['wall_s']:>8.1f}")
     print(f"saved {save(args.name, {'runs': runs})}")
+    plot(runs, args.name)
+
+
+def plot(runs, name):
+    """E/E0 against t for every resolution and the exact decay (the dissertation's fig. 3.8)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from common import RESULTS
+
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    t = np.linspace(0, max(r["frames"][-1]["t"] for r in runs), 200)
+    nu = 0.005
+    ax.plot(t, np.exp(-16 * np.pi**2 * nu * t), "k-", label="exact exp(-16 pi^2 nu t)")
+    for r in runs:
+        ts = [0.0] + [f["t"] for f in r["frames"]]
+        es = [1.0] + [f["E/E0"] for f in r["frames"]]
+        ax.plot(ts, es, "o--", ms=3, label=f"nauticle-jax L/dx = {r['L/dx']}")
+    ax.set_xlabel("t U/L")
+    ax.set_ylabel("E/E0")
+    ax.legend()
+    fig.tight_layout()
+    path = RESULTS / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    print(f"saved {path}")
 
 
 if __name__ == "__main__":

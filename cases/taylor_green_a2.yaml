@@ -1,3 +1,18 @@
+# Taylor-Green vortex: the dissertation's appendix A.2 configuration, exactly as printed.
+#
+# Periodic unit box, L/dx = 100, WCSPH with continuity (sph_D00), a background-pressure EOS,
+# the symmetric pressure gradient (sph_G11), a Morris viscous term (nu = 0.005, Re = 200),
+# particle shifting (sph_G + sph_T anti-clumping term) and a CFL time step. It loads and runs
+# unmodified (tests/engine/test_interactions.py).
+#
+# What it does: under today's operator semantics this printed form is unstable. Its kernel
+# support is 2h = csize ~ 2.17 dx (Wendland h = 1.09 dx), too small: the lattice moment of the
+# kernel is 2.3 % off (tests/operators/test_sph.py) and particles clump. At L/dx = 50 we measure
+# E/E0 = 0.908 at t = 0.1 and 0.465 at t = 0.5 (exact 0.924 and 0.674). In the original C++ tool
+# it collapses faster (E/E0 = 0.43 at t = 0.1): there sph_T ignores its reference distance
+# (hard-coded 1.0, far outside the kernel), which switches the anti-clumping term off; with that
+# bug emulated our run keeps only E/E0 = 0.015 at t = 0.5, and without any shifting 0.004.
+# The validated form is cases/taylor_green.yaml.
 simulation:
   case:
     workspace:
