@@ -120,6 +120,29 @@ class EquationDecl:
 
 
 @dataclass(frozen=True)
+class RateDecl:
+    """One entry of ``integrate.rates``: ``name: d(name)/dt``."""
+
+    name: str
+    rate: Text
+    at: Located
+
+
+@dataclass(frozen=True)
+class IntegrateDecl:
+    """The ``integrate`` block: a Runge-Kutta scheme advancing rate equations each step."""
+
+    scheme: str
+    time: str | None
+    stage: tuple[EquationDecl, ...]
+    rates: tuple[RateDecl, ...]
+    at: Located
+
+
+SCHEMES = ("euler", "rk2", "heun", "rk4")
+
+
+@dataclass(frozen=True)
 class DomainDecl:
     """The ``particle_system.domain`` block (bounds in cell units, as the original)."""
 
@@ -179,6 +202,7 @@ class Case:
     parameters: dict[str, Text] = field(hash=False)
     outputs: tuple[OutputDecl, ...] = ()
     initial_condition: InitialCondition | None = None
+    integrate: IntegrateDecl | None = None
 
     @property
     def folder(self) -> Path:
@@ -352,6 +376,43 @@ def _equations(reader: _Reader, node, path) -> tuple[EquationDecl, ...]:
     return tuple(out)
 
 
+def _integrate(reader: _Reader, node, path, equation_names: set[str]) -> IntegrateDecl:
+    m = reader.mapping(node, path, {"scheme": None, "time": None, "stage": None, "rates": None})
+    scheme = "rk4" if m.get("scheme") is None else reader.scalar(m.get("scheme"),
+                                                                  f"{path}.scheme").strip()
+    if scheme not in SCHEMES:
+        raise reader.at(m.get("scheme"), f"{path}.scheme").error(
+            f"unknown scheme '{scheme}'{did_you_mean(scheme, SCHEMES)}",
+            hint="schemes: euler (1st order), rk2 (midpoint), heun (2nd order), rk4 (classic, "
+                 "4th order)")
+    time = None
+    if m.get("time") is not None:
+        time = reader.scalar(m.get("time"), f"{path}.time").strip()
+        if not NAME_RE.match(time):
+            raise reader.at(m.get("time"), f"{path}.time").error(
+                f"'time' names the variable that holds the time, got '{time}'")
+    stage = _equations(reader, m.get("stage"), f"{path}.stage")
+    for eq in stage:
+        if eq.name in equation_names:
+            raise eq.at.error(f"equation name '{eq.name}' is also used in simulation.case."
+                              "equations", hint="equation names must be unique")
+    rates, seen = [], set()
+    for i, item in enumerate(reader.sequence(m.get("rates"), f"{path}.rates")):
+        sub = f"{path}.rates[{i}]"
+        if not isinstance(item, YMap) or len(item.items) != 1:
+            raise reader.at(item, sub).error(
+                "each rate is one 'name: expression' pair, read as d(name)/dt = expression",
+                hint="e.g. '- theta: omega'")
+        name, value = item.items[0]
+        if name in seen:
+            raise reader.at(item, sub).error(f"'{name}' has two rates")
+        seen.add(name)
+        rates.append(RateDecl(name, reader.sfl(value, f"{sub}.{name}"), reader.at(item, sub)))
+    if not rates:
+        raise reader.at(m, path).error("integrate needs 'rates': a list of '- name: d(name)/dt'")
+    return IntegrateDecl(scheme, time, stage, tuple(rates), reader.at(m, path))
+
+
 def _domain(reader: _Reader, node, path) -> DomainDecl:
     keys = {"cell_size": None, "minimum": None, "maximum": None, "boundary": None, "skin": None}
     m = reader.mapping(node, path, keys)
@@ -464,7 +525,8 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
         raise reader.at(sim, "simulation").error(
             "'simulation.case' is missing",
             hint="a scene needs simulation.case with a workspace and equations")
-    case = reader.mapping(case_node, "simulation.case", {"workspace": None, "equations": None})
+    case = reader.mapping(case_node, "simulation.case", {"workspace": None, "equations": None,
+                                                         "integrate": None})
     ws = reader.mapping(case.get("workspace"), "simulation.case.workspace",
                         {"constants": None, "variables": None, "particle_system": None,
                          "fields": None})
@@ -498,6 +560,10 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
         raise reader.at(ws, "simulation.case.workspace").error(
             "fields need particles: add a particle_system with a domain and a grid")
     equations = _equations(reader, case.get("equations"), "simulation.case.equations")
+    integrate = None
+    if case.get("integrate") is not None:
+        integrate = _integrate(reader, case.get("integrate"), "simulation.case.integrate",
+                               {e.name for e in equations})
     pkeys = {k: None for k in PARAMETER_DEFAULTS}
     params: dict[str, Text] = {}
     pnode = sim.get("parameter_space")
@@ -511,7 +577,7 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
     outputs = _outputs(reader, sim.get_all("output"), "simulation.output")
     return Case(file=file, text=text, constants=constants, variables=variables, domain=domain,
                 grids=grids, fields=fields, equations=equations, parameters=params,
-                outputs=outputs, initial_condition=initial)
+                outputs=outputs, initial_condition=initial, integrate=integrate)
 
 
 def load_case(path: str | Path, reserved: set[str] | None = None) -> Case:

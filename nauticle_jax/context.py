@@ -27,8 +27,9 @@ class SceneContext(Context):
     def __init__(self, registry: Registry, dtype, n: int | None, *, fields: dict, variables: dict,
                  history: dict, constants: dict[str, Val], builtins: dict[str, Val],
                  key: jax.Array | None = None, alive: jax.Array | None = None,
-                 interactions: Any = None, symmetric: dict[str, bool] | None = None):
-        super().__init__(registry, dtype, n=n)
+                 interactions: Any = None, symmetric: dict[str, bool] | None = None,
+                 per_particle: bool = False):
+        super().__init__(registry, dtype, n=n, per_particle=per_particle)
         self.fields = fields
         self.variables = variables
         self.history = history

@@ -48,13 +48,21 @@ def describe_plan(scene) -> str:
     vars_ = [f"{v.name}{' (written)' if v.written else ''}" for v in plan.variables]
     lines.append(f"  variables: {_list(vars_)}")
     lines.append(f"  one-level history kept for: {_list(plan.history)}")
+    if plan.integrate is not None:
+        ip = plan.integrate
+        lines.append(f"  integrate: {ip.scheme} ({len(ip.tableau[1])} stages per step)"
+                     + (f", clock {ip.time}" if ip.time else ""))
+        for e in ip.stage:
+            lines.append(f"    stage  {e.name}: {e.lhs} = {e.rhs}")
+        for r in ip.rates:
+            lines.append(f"    rate   d{r.name}/dt = {r.rate}")
     if plan.needs_neighbours:
-        who = [e.name for e in plan.equations if e.needs_neighbours]
+        who = plan.neighbour_users()
         nb = scene.program.interactions
         lines.append(f"  neighbours: needed by {_list(who)}")
         if nb is not None:
             lines += ["    " + line for line in nb.describe()]
-        lines.append(f"  kernels: {_list(plan.kernels)}")
+        lines.append(f"  kernels: {_list(_kernel_names(scene))}")
     else:
         lines.append("  neighbours: not needed (no neighbour list is built)")
     lines.append(f"  random numbers: {'yes (PRNG key carried, seed ' + str(plan.seed) + ')' if plan.random else 'no'}")
@@ -63,7 +71,8 @@ def describe_plan(scene) -> str:
                  f"{_list((['r'] if plan.n else []) + printed)}")
     for o in plan.outputs:
         lines.append(f"  series '{o.file}': time {o.time}, data {o.data}, when {o.condition}")
-    lines.append("  equations:")
+    lines.append("  equations (every step" + (", after the integration" if plan.integrate else "")
+                 + "):")
     for i, e in enumerate(plan.equations):
         cond = f"   [if {e.condition}]" if e.condition is not None else ""
         tag = "   [neighbours]" if e.needs_neighbours else ""
@@ -71,6 +80,19 @@ def describe_plan(scene) -> str:
     for note in plan.notes:
         lines.append(f"  note: {note}")
     return "\n".join(lines)
+
+
+def _kernel_names(scene) -> list[str]:
+    """Kernel arguments, with the kernel a constant stands for (``kern = Wp11120``)."""
+    from operators.kernels import KERNELS
+
+    out = []
+    for text in scene.plan.kernels:
+        value = scene.setup.constant_values.get(text)
+        if value is not None and float(value) in range(len(KERNELS)):
+            text = f"{text} = {KERNELS[int(value)].name}"
+        out.append(text)
+    return out
 
 
 def describe_functions(registry: Registry) -> str:

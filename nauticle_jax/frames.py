@@ -158,6 +158,7 @@ class FrameRunner:
         frozen = prog.frozen(params)
         consts = prog.constants(params)
         state = self._frame_start(state, frozen)
+        presets = prog.pair_presets(params, state, frozen, consts)
         bufs = self.recorder.empty(params, state, frozen, dts.shape[0])
         n_active = jnp.sum(active)
 
@@ -168,7 +169,8 @@ class FrameRunner:
 
             def advance(operand):
                 s, b = operand
-                s = prog.step(params, s, dt, last, frozen=frozen, constants=consts)
+                s = prog.step(params, s, dt, last, frozen=frozen, constants=consts,
+                              presets=presets)
                 b = self.recorder.record(b, params, s, frozen, last)
                 return s, b
 
@@ -188,6 +190,7 @@ class FrameRunner:
         frozen = prog.frozen(params)
         consts = prog.constants(params)
         state = self._frame_start(state, frozen)
+        presets = prog.pair_presets(params, state, frozen, consts)
         bufs = self.recorder.empty(params, state, frozen, rows_hint.shape[0])
         t_end = jnp.asarray(t_end, prog.dtype)
 
@@ -202,7 +205,8 @@ class FrameRunner:
             printing = dt_cur >= to_next - dt_cur / 1e4
             dt_use = jnp.where(printing, to_next, dt_cur)
             wc = printing.astype(prog.dtype)
-            new = prog.step(params, state, dt_use, wc, frozen=frozen, constants=consts)
+            new = prog.step(params, state, dt_use, wc, frozen=frozen, constants=consts,
+                            presets=presets)
             new = new.replace(time=jnp.where(printing, t_end, new.time))
             bufs = self.recorder.record(bufs, params, new, frozen, wc)
             stuck = ~(dt_use > 0)

@@ -17,9 +17,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from operators.kernels import kernel_by_id
 from operators.pairs import SELF_DISTANCE, KernelTerms
 from sfl import Val
-from sfl.ast import Expression, Name
+from sfl.ast import Expression, Name, to_text
 from sfl.evaluator import evaluate_expression
 
 from . import neighbours as nb
@@ -28,6 +29,8 @@ from .hostcontext import HostContext
 from .state import State
 
 DEFAULT_SKIN_FRACTION = 0.1
+DENSE_RATIO = 2.0   # use a dense (N, N+G+1) weight matrix when it is at most this x (N, K)
+INCLUSIVE = 1e-6    # "inclusive" radii count neighbours up to R + 1e-6, as the original
 GROWTH = 1.5  # buffers grow at least this much after an overflow
 
 
@@ -70,28 +73,49 @@ class PairContext:
     def is_asymmetric(self, name: str) -> bool:
         return name in self.owner.asymmetric
 
-    def kernel_terms(self, kernel, h: Val, key: str) -> KernelTerms:
-        cache_key = (kernel.id, key, h.per_particle)
+    def kernel_terms(self, kernel, h: Val, key: str, inclusive: bool = False) -> KernelTerms:
+        cache_key = (kernel.id, key, h.per_particle, inclusive)
         hit = self._kernels.get(cache_key)
         if hit is not None:
             return hit[1]
+        terms = self._kernel_terms(kernel, h, inclusive)
+        names = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", key))
+        self._kernels[cache_key] = (names, terms)
+        return terms
+
+    def _kernel_terms(self, kernel, h: Val, inclusive: bool) -> KernelTerms:
         r_ji, dist, valid = self.geometry()
         dtype = dist.dtype
+        extra = INCLUSIVE if inclusive else 0.0
         if h.per_particle:
-            h_i = jnp.asarray(h.data, dtype)
+            h_i = jnp.asarray(h.data, dtype) + extra
             h_ij = 0.5 * (h_i[:, None] + self.gather(h_i))
             w0 = kernel.value(jnp.zeros_like(h_i), h_i)
         else:
-            h_ij = jnp.asarray(h.data, dtype)
+            h_ij = jnp.asarray(h.data, dtype) + extra
             w0 = kernel.value(jnp.zeros((), dtype), h_ij)
         inside = valid & (dist < h_ij)
         w = jnp.where(inside, kernel.value(dist, h_ij), 0.0)
         safe = jnp.where(inside, dist, 1.0)
         f = jnp.where(inside, kernel.derivative(dist, h_ij) / safe, 0.0)
-        terms = KernelTerms(h_ij=h_ij, inside=inside, W=w, F=f, W0=w0)
-        names = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", key))
-        self._kernels[cache_key] = (names, terms)
-        return terms
+        n, k = self.nl.idx.shape
+        dense = None
+        if self.nl.sentinel + 1 <= DENSE_RATIO * k:  # most pairs are neighbours: a matrix
+            dense = nb.dense_weights(self.nl, w)
+        return KernelTerms(h_ij=h_ij, inside=inside, W=w, F=f, W0=w0, dense=dense)
+
+    def weighted_sum(self, terms: KernelTerms, values, parity: bool = False):
+        """sum_j W_ij values_j: ``(N, *t) -> (N, *t)``."""
+        if terms.dense is not None:
+            ext = nb.extended_values(self.nl, values, parity)
+            return jnp.tensordot(terms.dense, ext, axes=1)
+        gathered = self.gather(values, parity)
+        w = terms.W.reshape(terms.W.shape + (1,) * (gathered.ndim - 2))
+        return jnp.sum(w * gathered, axis=1)
+
+    def presets(self):
+        """The cached geometry and kernel terms (to reuse in every step of a frame)."""
+        return self._geometry, dict(self._kernels)
 
     # --- engine hooks -------------------------------------------------------------------------
     def assigned(self, name: str, fields, alive) -> None:
@@ -127,7 +151,7 @@ class Interactions:
         self.dim = plan.dim
         self.radius, self.radius_note = self._radius(program)
         cell = min(plan.cell_size)
-        if self.radius > cell * (1 + 1e-9):
+        if self.radius > cell * (1 + 1e-9) + 1e-6:  # the original's inclusive d < R + 1e-6
             raise CaseError(
                 f"the largest interaction radius {self.radius:g} exceeds the smallest cell size "
                 f"{cell:g}: cell_size must be at least the largest radius an operator uses",
@@ -141,24 +165,25 @@ class Interactions:
             raise CaseError(f"{err}", hint="enlarge the periodic domain or reduce the radius "
                             "(or domain.skin)") from None
         self.asymmetric = {f.name for f in plan.fields if not f.symmetric}
+        self._initial = None
 
     def _radius(self, program):
         """The largest radius argument, evaluated before the run when it uses only constants."""
         plan, setup = self.plan, program.setup
         host = HostContext(program.registry, np.float64, setup.constant_values, {}, "a radius")
         radii, unknown = [], []
-        for eq in plan.equations:
-            for call in eq.rhs.calls() + (eq.condition.calls() if eq.condition else []):
+        for _, expr, where in plan.expressions():
+            for call in expr.calls():
                 spec = program.registry.function(call.func)
                 if spec is None or spec.radius_arg is None or spec.radius_arg >= len(call.args):
                     continue
                 node = call.args[spec.radius_arg]
                 names = {n.id for n in node.walk() if isinstance(n, Name)}
                 if names <= set(setup.constant_values) | set(program.registry.constants):
-                    val = evaluate_expression(Expression(eq.rhs.text, node), host, where=eq.where)
+                    val = evaluate_expression(Expression(expr.text, node), host, where=where)
                     radii.append(float(np.max(val.static)))
                 else:
-                    unknown.append(str(node))
+                    unknown.append(to_text(node))
         cell = min(plan.cell_size)
         if unknown or not radii:
             return cell, (f"radius {', '.join(unknown)} varies per particle: neighbours are "
@@ -211,6 +236,19 @@ class Interactions:
                 f"than skin/2{'' if self.plan.r_assigned else '; r never moves: built once'})",
                 "dense (N, K) neighbour indices from jax-md; capacity checked once per frame"]
 
+    def initial_list(self) -> nb.NeighbourList:
+        """The list of the scene's initial positions (allocated once, on the host)."""
+        if self._initial is None:
+            r0 = self.program.initial_values.get("r", self.program.setup.positions)
+            r0 = np.asarray(r0, dtype=self.program.dtype).reshape(self.program.n, -1)
+            with jax.ensure_compile_time_eval():
+                self._initial = nb.allocate(self.spec, jnp.asarray(r0))
+        return self._initial
+
+    def initial_context(self, r) -> PairContext:
+        """A neighbourhood of the initial positions, for initial values that use neighbours."""
+        return PairContext(self, self.initial_list(), _as_2d(r, self.dim), None, self.dim)
+
     # --- traced hooks ---------------------------------------------------------------------------
     def frame_start(self, state: State, fields) -> State:
         """Rebuild at the start of a frame (a resumed run then matches an uninterrupted one)."""
@@ -219,12 +257,51 @@ class Interactions:
         r = _as_2d(fields["r"], self.dim)
         return state.replace(neighbours=nb.rebuild(self.spec, state.neighbours, r, state.alive))
 
-    def begin(self, state: State, fields) -> PairContext:
-        return PairContext(self, state.neighbours, _as_2d(fields["r"], self.dim), state.alive,
-                           self.dim)
+    def begin(self, state: State, fields, presets=None) -> PairContext:
+        """The neighbourhood of one step; ``presets`` (from :meth:`frame_presets`) seed it."""
+        pc = PairContext(self, state.neighbours, _as_2d(fields["r"], self.dim), state.alive,
+                         self.dim)
+        if presets is not None:
+            pc._geometry, kernels = presets
+            pc._kernels = dict(kernels)
+        return pc
 
-    def after_assign(self, pc: PairContext, eq, fields, alive) -> PairContext:
-        pc.assigned(eq.lhs, fields, alive)
+    def frame_presets(self, state: State, fields, evaluate):
+        """Pair data that stays valid for a whole frame, computed once before its time loop.
+
+        Only when the particles never move: the geometry, and the kernel terms of every
+        neighbour call whose radius uses constants and never-written fields only.
+        ``evaluate(expr)`` evaluates an SFL expression in the frame's starting context.
+        """
+        if self.plan.r_assigned:
+            return None
+        pc = self.begin(state, fields)
+        pc.geometry()
+        carried = set(self.program.carried) | {v.name for v in self.plan.variables}
+        registry = self.program.registry
+        for _, expr, _ in self.plan.expressions():
+            for call in expr.calls():
+                spec = registry.function(call.func)
+                if spec is None or spec.radius_arg is None or spec.kernel_arg is None:
+                    continue
+                if max(spec.radius_arg, spec.kernel_arg) >= len(call.args):
+                    continue
+                node = call.args[spec.radius_arg]
+                if {n.id for n in node.walk() if isinstance(n, Name)} & carried:
+                    continue
+                kernel_val = evaluate(Expression(expr.text, call.args[spec.kernel_arg]))
+                h_val = evaluate(Expression(expr.text, node))
+                if kernel_val.static is None or h_val.tshape != ():
+                    continue
+                try:
+                    kernel = kernel_by_id(int(float(kernel_val.static.reshape(-1)[0])))
+                except ValueError:
+                    continue  # the operator itself reports a bad kernel when it is traced
+                pc.kernel_terms(kernel, h_val, to_text(node), spec.radius_inclusive)
+        return pc.presets()
+
+    def after_assign(self, pc: PairContext, name: str, fields, alive) -> PairContext:
+        pc.assigned(name, fields, alive)
         return pc
 
     def finish(self, pc: PairContext) -> nb.NeighbourList:

@@ -671,21 +671,11 @@ def pair_geometry(spec: NeighbourSpec, nl: NeighbourList, r):
     return r_ji, dist, mask
 
 
-def gather(nl: NeighbourList, values, parity: bool = False) -> jax.Array:
-    """Neighbour values with the mirror transforms of ghosts applied.
+def extended_values(nl: NeighbourList, values, parity: bool = False) -> jax.Array:
+    """Values of the extended set: ``(N, *t) -> (N + G + 1, *t)``, mirrored for ghosts.
 
-    Args:
-        nl: the neighbour list.
-        values: ``(N, *tshape)`` per-particle values with ``tshape`` ``()`` (scalar), ``(d,)``
-            (vector) or ``(d, d)`` (matrix); numeric dtype (kept).
-        parity: True for fields declared ``symmetric: false``: ghost values are additionally
-            multiplied by ``prod(s) = (-1)^(number of mirrored axes)``.
-
-    Returns:
-        ``(N, K, *tshape)``: for a real neighbour ``j`` its value; for a ghost of ``j`` with
-        per-axis signs ``s`` (-1 on mirrored axes): scalars unchanged, vectors ``s_a v_a``,
-        matrices ``s_a s_b M_ab`` (times ``prod(s)`` when ``parity``); zeros at sentinel slots.
-        Positions are *not* gathered this way: use :func:`pair_geometry` (``x_j = x_i + r_ji``).
+    Rows ``0..N-1`` are ``values``; ghost rows carry the mirror transforms described in
+    :func:`gather`; the last (sentinel) row is zero.
     """
     values = jnp.asarray(values)
     n = nl.idx.shape[0]
@@ -708,8 +698,38 @@ def gather(nl: NeighbourList, values, parity: bool = False) -> jax.Array:
     if parity:
         par = jnp.prod(sign, axis=1)
         ghost = ghost * par.reshape((-1,) + (1,) * len(tshape))
-    ext = jnp.concatenate([values, ghost, jnp.zeros((1,) + tshape, values.dtype)])
-    return ext[nl.idx]
+    return jnp.concatenate([values, ghost, jnp.zeros((1,) + tshape, values.dtype)])
+
+
+def gather(nl: NeighbourList, values, parity: bool = False) -> jax.Array:
+    """Neighbour values with the mirror transforms of ghosts applied.
+
+    Args:
+        nl: the neighbour list.
+        values: ``(N, *tshape)`` per-particle values with ``tshape`` ``()`` (scalar), ``(d,)``
+            (vector) or ``(d, d)`` (matrix); numeric dtype (kept).
+        parity: True for fields declared ``symmetric: false``: ghost values are additionally
+            multiplied by ``prod(s) = (-1)^(number of mirrored axes)``.
+
+    Returns:
+        ``(N, K, *tshape)``: for a real neighbour ``j`` its value; for a ghost of ``j`` with
+        per-axis signs ``s`` (-1 on mirrored axes): scalars unchanged, vectors ``s_a v_a``,
+        matrices ``s_a s_b M_ab`` (times ``prod(s)`` when ``parity``); zeros at sentinel slots.
+        Positions are *not* gathered this way: use :func:`pair_geometry` (``x_j = x_i + r_ji``).
+    """
+    return extended_values(nl, values, parity)[nl.idx]
+
+
+def dense_weights(nl: NeighbourList, weights) -> jax.Array:
+    """Per-pair weights ``(N, K)`` as a dense matrix ``(N, N + G + 1)`` over the extended set.
+
+    ``dense_weights(nl, w) @ extended_values(nl, x)`` equals ``sum_k w[i, k] x[idx[i, k]]``;
+    with many neighbours per particle a matrix product is much faster than the gather.
+    """
+    n, k = nl.idx.shape
+    rows = jnp.broadcast_to(jnp.arange(n)[:, None], (n, k))
+    size = n + nl.ghost_src.shape[0] + 1
+    return jnp.zeros((n, size), weights.dtype).at[rows, nl.idx].add(weights)
 
 
 def rebuild(spec: NeighbourSpec, nl: NeighbourList, r, alive=None) -> NeighbourList:

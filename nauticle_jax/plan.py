@@ -74,6 +74,73 @@ class EquationPlan:
 
 
 @dataclass(frozen=True)
+class RatePlan:
+    """One rate equation d(target)/dt = rate of an ``integrate`` block."""
+
+    name: str
+    target: str                 # "field" | "variable" | "position"
+    rate: Expression
+    where: str
+    needs_neighbours: bool
+
+
+@dataclass(frozen=True)
+class IntegratePlan:
+    """A Runge-Kutta block: ``tableau`` = (a rows, b weights, c nodes)."""
+
+    scheme: str
+    time: str | None
+    stage: tuple[EquationPlan, ...]
+    rates: tuple[RatePlan, ...]
+    tableau: tuple
+
+
+# Butcher tableaus (a, b, c) of the explicit schemes an ``integrate`` block offers.
+TABLEAUS = {
+    "euler": (((),), (1.0,), (0.0,)),
+    "rk2": (((), (0.5,)), (0.0, 1.0), (0.0, 0.5)),                 # explicit midpoint
+    "heun": (((), (1.0,)), (0.5, 0.5), (0.0, 1.0)),
+    "rk4": (((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)), (1 / 6, 1 / 3, 1 / 3, 1 / 6),
+            (0.0, 0.5, 0.5, 1.0)),
+}
+
+
+def _plan_integrate(decl, plan_equation, analyse, check_target, written, var_names):
+    """Validate an ``integrate`` block and plan its stage equations and rates."""
+    stage = []
+    for eq in decl.stage:
+        ep = plan_equation(eq)
+        if ep.lhs == "dt":
+            raise eq.at.error("a stage equation cannot assign dt: the step length is fixed "
+                              "while the stages of one step are evaluated")
+        stage.append(ep)
+    if decl.time is not None:
+        if decl.time not in var_names:
+            raise decl.at.error(f"integrate.time names '{decl.time}', which is not a variable"
+                                f"{did_you_mean(decl.time, var_names)}",
+                                hint="declare the clock under variables, e.g. '- T: 0'")
+        if decl.time in written:
+            raise decl.at.error(f"'{decl.time}' is the integrator's clock (integrate.time) but an "
+                                "equation also assigns it; remove that equation")
+    rates = []
+    for r in decl.rates:
+        where = r.at.describe()
+        try:
+            target = check_target(r.name, r.rate.text, (0, 0), where)
+        except SFLArgumentError as err:
+            raise r.at.error(f"rate of {err.message}", err.hint) from None
+        if r.name == decl.time or r.name == "dt":
+            raise r.at.error(f"'{r.name}' cannot have a rate here")
+        nbrs = analyse(r.rate.expr, where)
+        rates.append(RatePlan(r.name, target, r.rate.expr, where, nbrs))
+        written.add(r.name)
+    if decl.time is not None:
+        written.add(decl.time)
+    return IntegratePlan(decl.scheme, decl.time, tuple(stage), tuple(rates),
+                         TABLEAUS[decl.scheme])
+
+
+@dataclass(frozen=True)
 class OutputPlan:
     """One ``output:`` text series."""
 
@@ -115,6 +182,7 @@ class Plan:
     seed: int
     run_condition: Expression | None
     outputs: tuple[OutputPlan, ...]
+    integrate: "IntegratePlan | None" = None
     notes: tuple[str, ...] = ()
 
     def field(self, name: str) -> FieldPlan | None:
@@ -124,6 +192,25 @@ class Plan:
     def variable(self, name: str) -> VariablePlan | None:
         """The variable called ``name`` (or None)."""
         return next((v for v in self.variables if v.name == name), None)
+
+    def expressions(self):
+        """Every (name, expression, where) the loop evaluates: equations, stage equations, rates."""
+        eqs = list(self.equations) + (list(self.integrate.stage) if self.integrate else [])
+        for e in eqs:
+            yield e.name, e.rhs, e.where
+            if e.condition is not None:
+                yield e.name, e.condition, e.where
+        if self.integrate:
+            for r in self.integrate.rates:
+                yield f"d{r.name}/dt", r.rate, r.where
+
+    def neighbour_users(self) -> list[str]:
+        """Names of the equations and rates that sum over neighbours."""
+        out = [e.name for e in self.equations if e.needs_neighbours]
+        if self.integrate:
+            out = [e.name for e in self.integrate.stage if e.needs_neighbours] + \
+                [f"d{r.name}/dt" for r in self.integrate.rates if r.needs_neighbours] + out
+        return out
 
     @property
     def carried_fields(self) -> tuple[str, ...]:
@@ -302,63 +389,70 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
     _check_order(variables, case.fields)
 
     # --- equations: targets, needs ----------------------------------------------------
-    eq_plans = []
     written: set[str] = set()
     read: set[str] = set()
     history: set[str] = set()
     kernels: set[str] = set()
-    random = needs_nbrs = False
+    flags = {"random": False, "neighbours": False}
     assignable = set(var_names) | set(field_names) | {"r"}
-    for eq in case.equations:
-        lhs = eq.equation.lhs
-        at = eq.at
-        if lhs not in assignable:
-            span = eq.equation.lhs_span
-            if lhs in const_names:
-                msg = f"'{lhs}' is a constant and cannot be assigned"
-                hint = "declare it under variables (global) or fields (per particle)"
-            elif lhs in BUILTIN_SYMBOLS:
-                msg = f"'{lhs}' is a built-in symbol and cannot be assigned"
-                hint = None
-            else:
-                msg = (f"'{lhs}' is assigned but never declared"
-                       f"{did_you_mean(lhs, assignable)}")
-                hint = "declare it under variables or fields in the workspace"
-            raise SFLArgumentError(msg, eq.equation.text, span[0], span[1], hint,
-                                   where=at.describe())
-        target = "position" if lhs == "r" else ("variable" if lhs in var_names else "field")
-        written.add(lhs)
-        eq_nbrs = False
-        for expr in (eq.equation.rhs, eq.condition.expr if eq.condition else None):
-            if expr is None:
+
+    def check_target(lhs, text, span, where):
+        if lhs in assignable:
+            return "position" if lhs == "r" else ("variable" if lhs in var_names else "field")
+        if lhs in const_names:
+            msg = f"'{lhs}' is a constant and cannot be assigned"
+            hint = "declare it under variables (global) or fields (per particle)"
+        elif lhs in BUILTIN_SYMBOLS:
+            msg, hint = f"'{lhs}' is a built-in symbol and cannot be assigned", None
+        else:
+            msg = f"'{lhs}' is assigned but never declared{did_you_mean(lhs, assignable)}"
+            hint = "declare it under variables or fields in the workspace"
+        raise SFLArgumentError(msg, text, span[0], span[1], hint, where=where)
+
+    def analyse(expr, where) -> bool:
+        """Record what an expression reads and needs; True if it sums over neighbours."""
+        nbrs = False
+        read.update(_names(expr))
+        for call, spec in _calls(expr, registry):
+            if spec is None:
                 continue
-            read |= _names(expr)
-            for call, spec in _calls(expr, registry):
-                if spec is None:
-                    continue
-                random |= spec.random
-                eq_nbrs |= spec.needs_neighbours
-                if spec.kernel_arg is not None and spec.kernel_arg < len(call.args):
-                    kernels.add(to_text(call.args[spec.kernel_arg]))
-                for i in spec.history_args:
-                    arg = call.args[i] if i < len(call.args) else None
-                    if isinstance(arg, Name):
-                        if arg.id in const_names:
-                            raise SFLArgumentError(
-                                f"{spec.name} reads the value of '{arg.id}' before its last "
-                                "assignment, but constants are never assigned",
-                                eq.equation.text, arg.span[0], arg.span[1],
-                                where=at.describe())
-                        history.add(arg.id)
-        needs_nbrs |= eq_nbrs
-        eq_plans.append(EquationPlan(
-            name=eq.name, lhs=lhs, target=target, rhs=eq.equation.rhs,
-            condition=eq.condition.expr if eq.condition else None, where=at.describe(),
-            needs_neighbours=eq_nbrs))
+            flags["random"] |= spec.random
+            nbrs |= spec.needs_neighbours
+            if spec.kernel_arg is not None and spec.kernel_arg < len(call.args):
+                kernels.add(to_text(call.args[spec.kernel_arg]))
+            for i in spec.history_args:
+                arg = call.args[i] if i < len(call.args) else None
+                if isinstance(arg, Name):
+                    if arg.id in const_names:
+                        raise SFLArgumentError(
+                            f"{spec.name} reads the value of '{arg.id}' before its last "
+                            "assignment, but constants are never assigned", expr.text,
+                            arg.span[0], arg.span[1], where=where)
+                    history.add(arg.id)
+        flags["neighbours"] |= nbrs
+        return nbrs
+
+    def plan_equation(eq) -> EquationPlan:
+        lhs, where = eq.equation.lhs, eq.at.describe()
+        target = check_target(lhs, eq.equation.text, eq.equation.lhs_span, where)
+        written.add(lhs)
+        nbrs = analyse(eq.equation.rhs, where)
+        if eq.condition is not None:
+            nbrs |= analyse(eq.condition.expr, where)
+        return EquationPlan(name=eq.name, lhs=lhs, target=target, rhs=eq.equation.rhs,
+                            condition=eq.condition.expr if eq.condition else None, where=where,
+                            needs_neighbours=nbrs)
+
+    eq_plans = [plan_equation(eq) for eq in case.equations]
+    integrate = None
+    if case.integrate is not None:
+        integrate = _plan_integrate(case.integrate, plan_equation, analyse, check_target,
+                                    written, var_names)
+    random, needs_nbrs = flags["random"], flags["neighbours"]
     for o in case.outputs:
         for t in (o.data, o.time, o.condition):
             read |= _names(t.expr)
-            random |= any(s is not None and s.random for _, s in _calls(t.expr, registry))
+            random |= any(sp is not None and sp.random for _, sp in _calls(t.expr, registry))
     run_text = case.parameters["run_simulation"]
     read |= _names(run_text.expr)
 
@@ -386,6 +480,10 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
     all_exprs += [f.value.expr for f in case.fields] + [v.value.expr for v in variables]
     all_exprs += [c.value.expr for c in constants]
     all_exprs += [t.expr for o in case.outputs for t in (o.data, o.time, o.condition)]
+    if case.integrate is not None:
+        all_exprs += [r.rate.expr for r in case.integrate.rates]
+        all_exprs += [e.equation.rhs for e in case.integrate.stage]
+        all_exprs += [e.condition.expr for e in case.integrate.stage if e.condition]
     for expr in all_exprs:
         roots |= _static_arg_names(expr, registry)
     const_expr = {c.name: c.value for c in constants}
@@ -503,7 +601,7 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
                                   "file_name_digits", 1),
         output_format="binary" if pvals["output_format"] == 1 else "ascii",
         seed=_integer(pvals["seed"], p_at["seed"], "seed"), run_condition=run_condition,
-        outputs=outputs, notes=tuple(notes))
+        outputs=outputs, integrate=integrate, notes=tuple(notes))
     setup = Setup(positions=positions, gid=gid, field_files=field_files, constant_values=values,
                   params=params, constant_exprs=const_expr,
                   variable_exprs={v.name: v.value for v in variables},

@@ -56,6 +56,8 @@ class Program:
         self.trace_count = 0
         self.interactions = interactions_factory(self) if interactions_factory else None
         self._file_data = self._read_field_files()
+        if self.interactions is not None:
+            self.interactions.initial_list()  # on the host, before any tracing
         shapes = jax.eval_shape(self._init_all, self.default_params(), jax.random.key(0))
         fshapes = {k: v.shape[1:] for k, v in shapes[0].items()}
         vshapes = {k: v.shape for k, v in shapes[1].items()}
@@ -134,6 +136,8 @@ class Program:
         ctx = SceneContext(self.registry, self.dtype, self.n or None, fields=fields,
                            variables=variables, history={}, constants=consts,
                            builtins=self._builtins(), key=jax.random.fold_in(key, 1))
+        if self.interactions is not None:  # initial values may sum over neighbours too
+            ctx.interactions = self.interactions.initial_context(fields["r"])
         for name, text in setup.variable_exprs.items():
             ctx.per_particle = False
             val = evaluate_expression(text.expr, ctx, where=text.at.describe())
@@ -199,98 +203,160 @@ class Program:
         return {**frozen, **state.fields}
 
     # --- one step ---------------------------------------------------------------------------
-    def target_shape(self, eq) -> tuple[int, ...]:
-        if eq.target == "position":
+    def target_shape(self, name: str, target: str) -> tuple[int, ...]:
+        """The tensor shape of an assigned symbol."""
+        if target == "position":
             return position_tshape(self.plan.dim)
-        if eq.target == "variable":
-            return self.plan.variable(eq.lhs).tshape
-        return self.plan.field(eq.lhs).tshape
+        if target == "variable":
+            return self.plan.variable(name).tshape
+        return self.plan.field(name).tshape
+
+    def pair_presets(self, params, state: State, frozen=None, constants=None):
+        """Pair data valid for a whole frame (particles that never move), or None."""
+        if self.interactions is None or self.plan.r_assigned:
+            return None
+        consts = self.constants(params) if constants is None else constants
+        frozen = self.frozen(params) if frozen is None else frozen
+        fields = {**frozen, **state.fields}
+        ctx = SceneContext(self.registry, self.dtype, self.n or None, fields=fields,
+                           variables=dict(state.variables), history=dict(state.history),
+                           constants=consts, builtins=self._builtins(state), alive=state.alive,
+                           per_particle=True)
+        return self.interactions.frame_presets(
+            state, fields, lambda expr: evaluate_expression(expr, ctx))
 
     def equations(self, params, state: State, frozen=None, write_case=None,
-                  constants=None) -> State:
-        """Solve every equation once, in order (Gauss-Seidel across, Jacobi within)."""
+                  constants=None, presets=None) -> State:
+        """One step's equations: the ``integrate`` block (if any), then ``equations`` in order.
+
+        Equations are Jacobi within (the right-hand side sees the values before the
+        assignment) and Gauss-Seidel across (later equations see earlier results).
+        """
         self.trace_count += 1
         plan = self.plan
         consts = self.constants(params) if constants is None else constants
         frozen = self.frozen(params) if frozen is None else frozen
         fields = {**frozen, **state.fields}
-        variables = dict(state.variables)
-        history = dict(state.history)
-        key = None
+        key = step_key = None
         if state.key is not None:
             key, step_key = jax.random.split(state.key)
         ctx = SceneContext(self.registry, self.dtype, self.n or None, fields=fields,
-                           variables=variables, history=history, constants=consts,
-                           builtins=self._builtins(state, write_case),
-                           key=step_key if key is not None else None, alive=state.alive,
-                           interactions=self.interactions,
+                           variables=dict(state.variables), history=dict(state.history),
+                           constants=consts, builtins=self._builtins(state, write_case),
+                           key=step_key, alive=state.alive,
                            symmetric={f.name: f.symmetric for f in plan.fields})
-        alive = state.alive
+        ctx.state, ctx.write_case = state, write_case
+        if self.interactions is not None:
+            ctx.interactions = self.interactions.begin(state, fields, presets)
+        if plan.integrate is not None:
+            self._integrate(ctx, plan.integrate)
+        self._solve(ctx, plan.equations)
         nbrs = state.neighbours
         if self.interactions is not None:
-            ctx.interactions = self.interactions.begin(state, fields)
-        for eq in plan.equations:
-            per_particle = eq.target != "variable"
-            ctx.per_particle = per_particle
-            val = evaluate_expression(eq.rhs, ctx, where=eq.where)
-            want = self.target_shape(eq)
-            if val.tshape != want:
-                raise SFLShapeError(
-                    f"this gives {describe_shape(val.tshape)}, but '{eq.lhs}' is "
-                    f"{describe_shape(want)}", eq.rhs.text, eq.rhs.root.span[0],
-                    eq.rhs.root.span[1], where=eq.where)
-            if per_particle:
-                new = jnp.asarray(ctx.per_particle_data(val), self.dtype)
-                old = fields[eq.lhs]
-            else:
-                if val.per_particle:
-                    raise SFLArgumentError(
-                        f"'{eq.lhs}' is a variable (one value), but this gives a value per "
-                        "particle; reduce it with fmin, fmax, fsum or fmean", eq.rhs.text,
-                        eq.rhs.root.span[0], eq.rhs.root.span[1], where=eq.where)
-                new = jnp.asarray(val.data, self.dtype)
-                old = variables[eq.lhs]
-            mask = None
-            if eq.condition is not None:
-                cval = evaluate_expression(eq.condition, ctx, where=eq.where + " condition")
-                if cval.tshape != ():
-                    raise SFLShapeError(
-                        f"a condition must be a scalar (true where non-zero), but this gives "
-                        f"{describe_shape(cval.tshape)}", eq.condition.text,
-                        eq.condition.root.span[0], eq.condition.root.span[1],
-                        where=eq.where + " condition")
-                if not per_particle and cval.per_particle:
-                    raise SFLArgumentError(
-                        "the condition of a variable equation must be one value, not one per "
-                        "particle", eq.condition.text, 0, len(eq.condition.text), where=eq.where)
-                mask = _first(jnp.asarray(cval.data)) != 0
-            if per_particle and alive is not None:
-                mask = alive if mask is None else (mask & alive)
-            if mask is not None:
-                m = mask.reshape(mask.shape + (1,) * (new.ndim - mask.ndim))
-                new = jnp.where(m, new, old)
-            if eq.lhs in history:
-                if mask is not None:
-                    m = mask.reshape(mask.shape + (1,) * (old.ndim - mask.ndim))
-                    history[eq.lhs] = jnp.where(m, old, history[eq.lhs])
-                else:
-                    history[eq.lhs] = old
-            if eq.target == "position":
-                new, alive = self._restrict(new, alive)
-                ctx._alive = alive
-                ctx.builtins = self._builtins(state.replace(alive=alive), write_case)
-            if per_particle:
-                fields[eq.lhs] = new
-            else:
-                variables[eq.lhs] = new
-            if self.interactions is not None:
-                ctx.interactions = self.interactions.after_assign(ctx.interactions, eq, fields,
-                                                                   alive)
-        if self.interactions is not None:
             nbrs = self.interactions.finish(ctx.interactions)
-        return state.replace(fields={k: fields[k] for k in state.fields}, variables=variables,
-                             history=history, key=key if key is not None else state.key,
-                             alive=alive, neighbours=nbrs)
+        return state.replace(fields={k: fields[k] for k in state.fields},
+                             variables=ctx.variables, history=ctx.history,
+                             key=key if key is not None else state.key, alive=ctx.alive(),
+                             neighbours=nbrs)
+
+    def _value(self, ctx, name: str, target: str, expr, where: str):
+        """Evaluate ``expr`` as the new value of ``name``: shape-checked, particle-broadcast."""
+        per_particle = target != "variable"
+        ctx.per_particle = per_particle
+        val = evaluate_expression(expr, ctx, where=where)
+        want = self.target_shape(name, target)
+        if val.tshape != want:
+            raise SFLShapeError(
+                f"this gives {describe_shape(val.tshape)}, but '{name}' is "
+                f"{describe_shape(want)}", expr.text, expr.root.span[0], expr.root.span[1],
+                where=where)
+        if per_particle:
+            return jnp.asarray(ctx.per_particle_data(val), self.dtype)
+        if val.per_particle:
+            raise SFLArgumentError(
+                f"'{name}' is a variable (one value), but this gives a value per particle; "
+                "reduce it with fmin, fmax, fsum or fmean", expr.text, expr.root.span[0],
+                expr.root.span[1], where=where)
+        return jnp.asarray(val.data, self.dtype)
+
+    def _condition(self, ctx, eq):
+        """The mask of an equation's condition: (N,) or () bool."""
+        cval = evaluate_expression(eq.condition, ctx, where=eq.where + " condition")
+        if cval.tshape != ():
+            raise SFLShapeError(
+                f"a condition must be a scalar (true where non-zero), but this gives "
+                f"{describe_shape(cval.tshape)}", eq.condition.text, eq.condition.root.span[0],
+                eq.condition.root.span[1], where=eq.where + " condition")
+        if eq.target == "variable" and cval.per_particle:
+            raise SFLArgumentError(
+                "the condition of a variable equation must be one value, not one per particle",
+                eq.condition.text, 0, len(eq.condition.text), where=eq.where)
+        return _first(jnp.asarray(cval.data)) != 0
+
+    def _assign(self, ctx, name: str, target: str, new, mask=None) -> None:
+        """Store a new value (masked), keep history, restrict positions, tell the neighbours."""
+        per_particle = target != "variable"
+        old = ctx.fields[name] if per_particle else ctx.variables[name]
+        alive = ctx.alive()
+        if per_particle and alive is not None:
+            mask = alive if mask is None else (mask & alive)
+        if mask is not None:
+            m = mask.reshape(mask.shape + (1,) * (new.ndim - mask.ndim))
+            new = jnp.where(m, new, old)
+        if name in ctx.history:
+            if mask is not None:
+                m = mask.reshape(mask.shape + (1,) * (old.ndim - mask.ndim))
+                ctx.history[name] = jnp.where(m, old, ctx.history[name])
+            else:
+                ctx.history[name] = old
+        if target == "position":
+            new, alive = self._restrict(new, alive)
+            ctx._alive = alive
+            ctx.builtins = self._builtins(ctx.state.replace(alive=alive), ctx.write_case)
+        if per_particle:
+            ctx.fields[name] = new
+        else:
+            ctx.variables[name] = new
+        if ctx.interactions is not None:
+            ctx.interactions = self.interactions.after_assign(ctx.interactions, name, ctx.fields,
+                                                               ctx.alive())
+
+    def _solve(self, ctx, equations) -> None:
+        """Solve a list of equations in order."""
+        for eq in equations:
+            new = self._value(ctx, eq.lhs, eq.target, eq.rhs, eq.where)
+            mask = self._condition(ctx, eq) if eq.condition is not None else None
+            self._assign(ctx, eq.lhs, eq.target, new, mask)
+
+    def _integrate(self, ctx, block) -> None:
+        """Advance the ``integrate`` block's targets by one explicit Runge-Kutta step.
+
+        Stage s sets every target to ``y0 + dt * sum_j a[s][j] k_j`` (and the clock to
+        ``t0 + c[s] dt``), solves the stage equations, then evaluates every rate (Jacobi:
+        all rates from the same stage values). The result is ``y0 + dt * sum_s b[s] k_s``.
+        """
+        a, b, c = block.tableau
+        dt = ctx.variables["dt"]
+        y0 = {r.name: (ctx.fields[r.name] if r.target != "variable" else ctx.variables[r.name])
+              for r in block.rates}
+        t0 = ctx.variables[block.time] if block.time else None
+        ks = []
+        for s in range(len(b)):
+            if s > 0:
+                for r in block.rates:
+                    inc = sum(a[s][j] * ks[j][r.name] for j in range(s) if a[s][j] != 0)
+                    stage = y0[r.name] + dt * inc if not isinstance(inc, int) else y0[r.name]
+                    self._assign(ctx, r.name, r.target, stage)
+            if block.time:
+                ctx.variables[block.time] = t0 + c[s] * dt
+            self._solve(ctx, block.stage)
+            ks.append({r.name: self._value(ctx, r.name, r.target, r.rate, r.where)
+                       for r in block.rates})
+        for r in block.rates:
+            total = sum(b[s] * ks[s][r.name] for s in range(len(b)) if b[s] != 0)
+            self._assign(ctx, r.name, r.target, y0[r.name] + dt * total)
+        if block.time:
+            ctx.variables[block.time] = t0 + dt
 
     def _restrict(self, r, alive):
         """Keep positions inside the domain after ``r`` is assigned (wrap, reflect, cut off)."""
@@ -302,7 +368,7 @@ class Program:
         return (r2[:, 0] if self.plan.dim == 1 else r2), (alive2 if alive is not None else None)
 
     def step(self, params, state: State, dt=None, write_case=None, frozen=None,
-             constants=None) -> State:
+             constants=None, presets=None) -> State:
         """One time step of length ``dt`` (default: the state's ``dt``).
 
         ``dt`` overrides the step length for this step only (the run loop shortens the last
@@ -313,7 +379,8 @@ class Program:
         dt_use = dt_cur if dt is None else jnp.asarray(dt, self.dtype)
         wc = jnp.zeros((), self.dtype) if write_case is None else write_case
         state = state.replace(variables={**state.variables, "dt": dt_use})
-        new = self.equations(params, state, frozen=frozen, write_case=wc, constants=constants)
+        new = self.equations(params, state, frozen=frozen, write_case=wc, constants=constants,
+                             presets=presets)
         dt_after = new.variables["dt"]
         if self.plan.dt_mode == "fixed":
             dt_after = dt_cur

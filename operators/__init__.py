@@ -6,7 +6,7 @@ through a ``register(registry)`` function; ``nauticle functions`` prints the res
 
 from sfl.registry import Registry
 
-from . import arithmetic, integrators, logic, random, reductions, sph, tensor
+from . import arithmetic, integrators, laws, logic, random, reductions, sph, tensor
 from .kernels import KERNELS
 
 BOUNDARY_CODES = {"periodic": 0, "symmetric": 1, "cutoff": 2}
@@ -15,7 +15,7 @@ BOUNDARY_CODES = {"periodic": 0, "symmetric": 1, "cutoff": 2}
 def build_registry() -> Registry:
     """A fresh registry holding the whole standard vocabulary."""
     reg = Registry()
-    for module in (arithmetic, tensor, logic, random, integrators, reductions, sph):
+    for module in (arithmetic, tensor, logic, random, integrators, reductions, sph, laws):
         module.register(reg)
     reg.constant("pi", 3.141592653589793, "pi")
     reg.constant("true", 1.0, "1")

@@ -7,8 +7,11 @@ An interaction operator sees the neighbourhood of a step through a :class:`PairS
   ``(N, K)`` (a real candidate, alive, and not the particle itself: ``dist > 1e-6``);
 * ``gather(values, parity)``: ``(N, *t) -> (N, K, *t)`` values at the neighbours, mirrored
   across symmetric walls;
-* ``kernel_terms(kernel, h, key)``: the kernel quantities of one (kernel, radius) pair,
-  computed once per step and shared by every operator that uses them.
+* ``kernel_terms(kernel, h, key, inclusive)``: the kernel quantities of one (kernel, radius)
+  pair, computed once per step (once per frame when particles do not move) and shared by
+  every operator that uses them; ``inclusive`` counts neighbours at exactly the radius;
+* ``weighted_sum(terms, values)``: ``sum_j W_ij values_j`` (a matrix product when most pairs
+  are neighbours, a gather otherwise).
 
 Operators build per-pair contributions of shape ``(N, K, *t)`` and reduce them with
 :func:`neighbour_sum`. Dense ``(N, K)`` layouts are used throughout (on a CPU they ran about
@@ -44,6 +47,7 @@ class KernelTerms:
     W: jax.Array
     F: jax.Array
     W0: Any
+    dense: Any = None           # W as an (N, N+G+1) matrix, when that is the faster layout
 
 
 class PairSource(Protocol):
@@ -55,7 +59,10 @@ class PairSource(Protocol):
 
     def gather(self, values: jax.Array, parity: bool = False) -> jax.Array: ...
 
-    def kernel_terms(self, kernel, h: Val, key: str) -> KernelTerms: ...
+    def kernel_terms(self, kernel, h: Val, key: str, inclusive: bool = False) -> KernelTerms: ...
+
+    def weighted_sum(self, terms: KernelTerms, values: jax.Array,
+                     parity: bool = False) -> jax.Array: ...
 
     def is_asymmetric(self, name: str) -> bool: ...
 

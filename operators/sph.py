@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from sfl.ast import to_text
+from sfl.ast import Name, to_text
 from sfl.errors import ArgumentProblem
 from sfl.evaluator import describe_shape
 from sfl.registry import FunctionSpec, Registry
@@ -74,10 +74,17 @@ def sph_sample(ctx, call, args):
     """sph_S: sum_j A_j V_j W_ij plus the particle's own A_i V_i W(0, h_i)."""
     p = _Pairs(ctx, call, args, 0)
     t = p.A.tshape
-    total = neighbour_sum(p.inside, p.A.j * pair(p.volume_j() * p.terms.W, t))
-    own = p.m.own() / p.rho.own() * p.terms.W0            # (N,) or a scalar
-    own = jnp.broadcast_to(own, total.shape[:1])
-    return finish(ctx, total + p.A.own() * pair(own, t))
+    n = p.src.positions().shape[0]
+    node = call.args[0]
+    own = p.A.own() * pair(p.m.own() / p.rho.own() * p.terms.W0, t)    # the particle itself
+    if isinstance(node, Name) and node.id == "r":      # positions: x_j = x_i + r_ji, gathered
+        total = neighbour_sum(p.inside, p.A.j * pair(p.volume_j() * p.terms.W, t))
+    else:                                              # sum_j W_ij (A V)_j, maybe as a matmul
+        volume = jnp.broadcast_to(p.m.own() / p.rho.own(), (n,))
+        values = jnp.broadcast_to(p.A.own(), (n,) + t) * pair(volume, t)
+        parity = isinstance(node, Name) and p.src.is_asymmetric(node.id)
+        total = p.src.weighted_sum(p.terms, values, parity)
+    return finish(ctx, total + jnp.broadcast_to(own, total.shape))
 
 
 def sph_xsample(ctx, call, args):

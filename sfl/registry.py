@@ -41,6 +41,7 @@ class FunctionSpec:
     random: bool = False                  # draws from the carried PRNG key
     radius_arg: int | None = None         # the interaction radius argument (for the cell-size check)
     kernel_arg: int | None = None         # the kernel selector argument
+    radius_inclusive: bool = False        # neighbours at exactly the radius count (d <= R)
 
     def arity_text(self) -> str:
         """Human-readable accepted argument counts, e.g. ``"2"`` or ``"1 or 2"``."""
