@@ -4,6 +4,7 @@ Scenes are YAML files with free-form SFL equations (see the README). The public 
 
 * :func:`load` — read, validate and compile a scene into a :class:`Scene`
   (``scene.params``, ``scene.state``, pure ``scene.step(params, state)``, ``scene.run(...)``);
+* :func:`sweep` — every combination of parameter values as one vmapped program;
 * the error hierarchy rooted at :class:`NauticleError`.
 """
 
@@ -14,3 +15,4 @@ from .errors import (CapacityError as CapacityError, CaseError as CaseError,
                      ResumeError as ResumeError, StaticParameterError as StaticParameterError)
 from .scene import Scene as Scene, load as load
 from .state import State as State
+from .sweep import SweepResult as SweepResult, sweep as sweep

@@ -120,6 +120,35 @@ def cmd_functions(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import parse_values, sweep
+
+    scene = _load(args)
+    scene.check()
+    grid = {}
+    for item in args.param or []:
+        if "=" not in item:
+            from .errors import CaseError
+            raise CaseError(f"--param expects NAME=START:STOP:COUNT or NAME=a,b,c, got '{item}'")
+        name, text = item.split("=", 1)
+        grid[name.strip()] = parse_values(name.strip(), text)
+    if not grid:
+        from .errors import CaseError
+        raise CaseError("nauticle sweep needs at least one --param NAME=START:STOP:COUNT")
+    result = sweep(scene, grid, outputs=args.output, chunk=args.chunk)
+    out = Path(args.output_dir) if args.output_dir else Path.cwd() / f"{Path(args.scene).stem}_sweep"
+    paths = result.save(out, plot=not args.no_plot)
+    cols, rows = result.table()
+    print("  ".join(f"{c:>12}" for c in cols))
+    for row in rows:
+        print("  ".join(f"{x:>12.6g}" for x in row))
+    bad = int(result.diverged.sum())
+    print(f"done: {len(rows)} runs in {result.seconds:.1f} s ({result.chunks} chunk(s), "
+          f"{result.devices} device(s)){f', {bad} diverged' if bad else ''}; "
+          f"wrote {', '.join(str(p) for p in paths.values())}")
+    return 0
+
+
 def _scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", help="scene file (YAML)")
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
@@ -143,6 +172,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-vtk", action="store_true", help="write scene.h5 only, no VTK files")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
+    p = sub.add_parser("sweep", help="run every combination of parameter values as one vmapped "
+                                     "program; write a table and a plot")
+    _scene_args(p)
+    p.add_argument("--param", action="append", metavar="NAME=VALUES",
+                   help="a constant to sweep: START:STOP:COUNT, a,b,c or one value (repeatable; "
+                        "all combinations are run)")
+    p.add_argument("--output", action="append", metavar="EXPR",
+                   help="an SFL expression to report at the end (repeatable; default: every "
+                        "variable the equations write)")
+    p.add_argument("-o", "--output-dir", metavar="DIR",
+                   help="where to write sweep.h5, sweep.csv, sweep.png (default: "
+                        "./<scene name>_sweep)")
+    p.add_argument("--chunk", type=int, help="at most this many runs per vmapped call")
+    p.add_argument("--no-plot", action="store_true", help="do not write sweep.png")
+    p.set_defaults(func=cmd_sweep)
     p = sub.add_parser("check", help="validate a scene without running it")
     _scene_args(p)
     p.set_defaults(func=cmd_check)

@@ -165,8 +165,13 @@ class Program:
             fields[name] = jnp.asarray(ctx.per_particle_data(val), self.dtype)
         return fields, variables
 
-    def init(self, params: dict[str, Any] | None = None, key: jax.Array | None = None) -> State:
-        """The initial state (carried fields only; see :meth:`frozen` for the others)."""
+    def init(self, params: dict[str, Any] | None = None, key: jax.Array | None = None,
+             neighbours=None) -> State:
+        """The initial state (carried fields only; see :meth:`frozen` for the others).
+
+        ``neighbours`` gives a ready neighbour list instead of allocating one on the host
+        (so that ``init`` can be vmapped over ``params``: positions never depend on them).
+        """
         params = self.default_params() if params is None else params
         key = jax.random.key(self.plan.seed) if key is None else key
         fields, variables = self._init_all(params, key)
@@ -186,6 +191,8 @@ class Program:
                       substeps=jnp.zeros((), jnp.int32),
                       key=jax.random.fold_in(key, 2) if self.plan.random else None,
                       alive=alive)
+        if neighbours is not None:
+            return state.replace(neighbours=neighbours)
         if self.interactions is not None:
             state = self.interactions.attach(state, self.all_fields(params, state))
         return state

@@ -91,3 +91,33 @@ def test_float32_and_float64_agree(precision, tol):
     scene = nj.load(f"{CASES}/damped_oscillators.yaml", precision=precision)
     want = jnp.float32 if precision == "single" else jnp.float64
     assert all(v.dtype == want for v in scene.state.fields.values())
+
+
+def _rk_errors(scheme, dts):
+    from pathlib import Path
+
+    from nauticle_jax.case import case_from_text
+    from nauticle_jax.scene import Scene, apply_overrides
+
+    path = Path(CASES) / "damped_oscillators_rk4.yaml"
+    text = path.read_text().replace("scheme: rk4", f"scheme: {scheme}")
+    out = []
+    for dt in dts:
+        case = apply_overrides(case_from_text(text, file=path),
+                               {"dt": dt, "simulated_time": 1, "print_interval": 1})
+        scene = Scene(case)
+        f = scene.fields(scene.run().state)
+        out.append((np.max(np.abs(np.asarray(f["x"]) - np.asarray(f["x_exact"]))),
+                    np.max(np.abs(np.asarray(f["y"]) - np.asarray(f["y_exact"])))))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("scheme,order,dts", [("rk4", 4, [0.02, 0.01, 0.005]),
+                                               ("rk2", 2, [0.01, 0.005, 0.0025]),
+                                               ("heun", 2, [0.01, 0.005, 0.0025]),
+                                               ("euler", 1, [0.004, 0.002, 0.001])])
+def test_runge_kutta_convergence_orders(scheme, order, dts):
+    errors = _rk_errors(scheme, dts)
+    assert order - 0.1 < fitted_order(dts, errors[:, 0]) < order + 0.15
+    if scheme != "euler":   # the forced clock needs the stage times to keep its order
+        assert order - 0.1 < fitted_order(dts, errors[:, 1]) < order + 0.3
