@@ -149,6 +149,44 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_fit(args) -> int:
+    from .errors import CaseError
+    from .fit import fit, read_target
+
+    scene = _load(args)
+    scene.check()
+    initial = {}
+    for item in args.param or []:
+        name, _, value = item.partition("=")
+        if not name.strip():
+            raise CaseError(f"--param expects NAME or NAME=INITIAL, got '{item}'")
+        try:
+            initial[name.strip()] = float(value) if value.strip() else None
+        except ValueError:
+            raise CaseError(f"--param {name}: the initial value '{value}' is not a number") \
+                from None
+    if not initial:
+        raise CaseError("nauticle fit needs at least one --param NAME[=INITIAL]")
+    target = read_target(args.target, column=args.target_column, dataset=args.target_dataset)
+    checkpoint = args.checkpoint if args.checkpoint != "none" else None
+
+    def progress(row):
+        values = "  ".join(f"{k} = {v:.8g}" for k, v in row["params"].items())
+        print(f"iter {row['iteration']:4d}  loss {row['loss']:.6e}  |grad| "
+              f"{row['grad_norm']:.3e}  {values}", flush=True)
+
+    result = fit(scene, initial, target, args.observable, optimizer=args.optimizer,
+                 steps=args.steps, lr=args.lr, tol=args.tol, dt=args.dt, checkpoint=checkpoint,
+                 window=args.window, progress=progress)
+    out = Path(args.output_dir) if args.output_dir else Path.cwd() / f"{Path(args.scene).stem}_fit"
+    paths = result.save(out, plot=not args.no_plot)
+    fitted = ", ".join(f"{k} = {v:.8g}" for k, v in result.values.items())
+    print(f"{'converged' if result.converged else 'not converged'} ({result.message}) after "
+          f"{len(result.history) - 1} iterations in {result.seconds:.1f} s: {fitted}; wrote "
+          f"{', '.join(str(p) for p in paths.values())}")
+    return 0
+
+
 def _scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", help="scene file (YAML)")
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
@@ -187,6 +225,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chunk", type=int, help="at most this many runs per vmapped call")
     p.add_argument("--no-plot", action="store_true", help="do not write sweep.png")
     p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser("fit", help="fit constants so that an observable follows a time series")
+    _scene_args(p)
+    p.add_argument("--param", action="append", metavar="NAME[=INIT]",
+                   help="a constant to fit, with its starting value (repeatable)")
+    p.add_argument("--target", required=True, metavar="FILE",
+                   help="the time series: CSV/text (time, value columns) or HDF5")
+    p.add_argument("--target-column", metavar="NAME|INDEX", help="value column of a CSV file")
+    p.add_argument("--target-dataset", metavar="PATH",
+                   help="dataset in an HDF5 target, e.g. frames/variables/E")
+    p.add_argument("--observable", required=True, metavar="EXPR",
+                   help="the SFL expression (one value) compared with the target")
+    p.add_argument("--optimizer", choices=("adam", "lbfgs"), default="lbfgs")
+    p.add_argument("--steps", type=int, default=50, help="at most this many iterations")
+    p.add_argument("--lr", type=float, default=0.05, help="Adam's learning rate (log scale)")
+    p.add_argument("--tol", type=float, default=1e-6, help="relative loss change to stop at")
+    p.add_argument("--dt", type=float,
+                   help="a fixed time step (required when an equation assigns dt)")
+    p.add_argument("--window", type=int, metavar="RECORDS",
+                   help="stop gradients every RECORDS steps (truncated backpropagation)")
+    p.add_argument("--checkpoint", choices=("none", "step", "record"), default="none",
+                   help="jax.checkpoint every step (or record) to bound memory")
+    p.add_argument("-o", "--output-dir", metavar="DIR",
+                   help="where to write fit.json, fit_history.csv, fit.png")
+    p.add_argument("--no-plot", action="store_true")
+    p.set_defaults(func=cmd_fit)
     p = sub.add_parser("check", help="validate a scene without running it")
     _scene_args(p)
     p.set_defaults(func=cmd_check)

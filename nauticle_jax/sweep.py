@@ -303,7 +303,7 @@ class _BatchRunner:
             params = _shard(params, mesh, jax.tree_util.tree_map(lambda _: 0, params))
         else:
             params = jax.tree_util.tree_map(jnp.asarray, params)
-        states = jax.jit(self._init)(params)
+        states = xla.jit(self._init)(params)
         hist = {o: [] for o in self.exprs}
         bad = np.zeros(len(batch), bool)
         evaluate = xla.jit(self._evaluate)

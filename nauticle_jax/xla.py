@@ -31,5 +31,20 @@ def compiler_options() -> dict | None:
 
 
 def jit(fn, **kwargs):
-    """``jax.jit`` with the engine's compiler options (see module docstring)."""
-    return jax.jit(fn, compiler_options=compiler_options(), **kwargs)
+    """``jax.jit`` with the engine's compiler options (see module docstring).
+
+    Compiler options apply to top-level calls only: called from inside another trace (with
+    traced arguments), the function is an ordinary nested ``jax.jit``.
+    """
+    fast = jax.jit(fn, compiler_options=compiler_options(), **kwargs)
+    plain = jax.jit(fn, **kwargs)
+
+    @functools.wraps(fn)
+    def call(*args, **kw):
+        leaves = jax.tree_util.tree_leaves((args, kw))
+        if any(isinstance(x, jax.core.Tracer) for x in leaves):
+            return plain(*args, **kw)
+        return fast(*args, **kw)
+
+    call.lower = fast.lower
+    return call

@@ -1,0 +1,202 @@
+"""Differentiable rollouts: observables of a run as a pure function of ``params``.
+
+>>> roll = Rollout(scene, steps=200, observables=["fsum(mass*transpose(v)*v)/2"])
+>>> series = roll(scene.params)                  # {"...": (records,)}, and roll.times
+>>> grads = jax.grad(lambda p: series_loss(roll(p)))(scene.params)
+
+A rollout is a ``lax.scan`` of a fixed number of steps, so ``jax.grad`` and
+``jax.value_and_grad`` work through it (the neighbour list is integer data: gradients flow
+through the pair geometry, not through the list). Scenes whose equations assign ``dt``
+are differentiated in their *fixed-dt form* (:func:`fixed_dt_form`): the ``dt`` equation
+is dropped and every step has the given length.
+
+``checkpoint="step"`` wraps every step in ``jax.checkpoint`` and ``checkpoint="record"``
+every block of ``every`` steps: reverse mode then stores one state per step (or per block)
+instead of every intermediate, at the cost of recomputing the forward pass once.
+``window=W`` stops gradients at the state every ``W`` records (truncated backpropagation),
+which keeps gradients of long chaotic rollouts bounded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sfl import Expression, parse
+
+from . import xla
+from .errors import GradientError
+
+
+def fixed_dt_form(scene, dt: float):
+    """The scene with its ``dt`` equations removed and a fixed step ``dt`` (a new Scene)."""
+    from .case import Definition, Located, Text
+    from .scene import Scene
+
+    case = scene.case
+    equations = tuple(e for e in case.equations if e.equation.lhs != "dt")
+    text = Text(parse(repr(float(dt))), Located("fixed-dt form", None, "dt"))
+    variables = tuple(Definition("dt", text, v.at) if v.name == "dt" else v
+                      for v in case.variables)
+    if not any(v.name == "dt" for v in variables):
+        variables = (Definition("dt", text, text.at),) + variables
+    return Scene(replace(case, equations=equations, variables=variables), scene.precision)
+
+
+def _float_leaves_stop(state):
+    return jax.tree_util.tree_map(
+        lambda x: jax.lax.stop_gradient(x) if jnp.issubdtype(jnp.asarray(x).dtype,
+                                                             jnp.floating) else x, state)
+
+
+class Rollout:
+    """A pure function ``params -> {observable: (records, *shape)}`` of a scene (see module doc).
+
+    ``steps`` (or ``t_end``) fixes the number of steps; observables are recorded every
+    ``every`` steps, at ``self.times``. The scene must have a fixed ``dt`` unless ``dt`` is
+    given (then its fixed-dt form is used).
+    """
+
+    def __init__(self, scene, *, steps: int | None = None, t_end: float | None = None,
+                 observables: list[str] | dict[str, str] | None = None, every: int = 1,
+                 checkpoint: str | None = None, window: int | None = None,
+                 dt: float | None = None):
+        if scene.plan.dt_mode == "variable":
+            if dt is None:
+                who = ", ".join(e.name for e in scene.plan.equations if e.lhs == "dt")
+                raise GradientError(
+                    f"this scene has a variable time step (equation {who} assigns dt): its "
+                    "frames are while-loops, which reverse-mode differentiation cannot go "
+                    "through. Use the fixed-dt form: pass dt=... (nauticle fit --dt ...); "
+                    "the dt equation is then dropped and every step has that length")
+            scene = fixed_dt_form(scene, dt)
+        elif dt is not None and dt != scene.plan.dt:
+            scene = fixed_dt_form(scene, dt)
+        if checkpoint not in (None, "step", "record"):
+            raise ValueError("checkpoint is None, 'step' or 'record'")
+        self.scene = scene
+        self.dt = float(scene.plan.dt)
+        if steps is None:
+            if t_end is None:
+                raise ValueError("give steps or t_end")
+            steps = int(round(t_end / self.dt))
+        if every < 1 or steps % every:
+            raise ValueError(f"steps ({steps}) must be a multiple of every ({every})")
+        self.steps, self.every = int(steps), int(every)
+        self.records = self.steps // self.every
+        self.checkpoint, self.window = checkpoint, window
+        if observables is None:
+            observables = [v.name for v in scene.plan.variables if v.written and v.name != "dt"]
+        if not isinstance(observables, dict):
+            observables = {o: o for o in observables}
+        self.observables: dict[str, Expression] = {k: parse(v) for k, v in observables.items()}
+        self.times = self.dt * self.every * np.arange(1, self.records + 1)
+        self._fn = xla.jit(self._run)
+
+    def initial_state(self, params):
+        """The initial state for ``params`` (the neighbour list of the scene's positions)."""
+        return self.scene.program.init(params, neighbours=self.scene.state.neighbours)
+
+    def observe(self, params, state) -> dict[str, jax.Array]:
+        """Every observable on one state."""
+        return {k: jnp.asarray(self.scene.evaluate_global(e, state, params))
+                for k, e in self.observables.items()}
+
+    def _run(self, params, state=None):
+        prog = self.scene.program
+        state = self.initial_state(params) if state is None else state
+        frozen = prog.frozen(params)
+        consts = prog.constants(params)
+        presets = prog.pair_presets(params, state, frozen, consts)
+        dt = jnp.asarray(self.dt, prog.dtype)
+
+        def one_step(s, _):
+            return prog.step(params, s, dt, None, frozen=frozen, constants=consts,
+                             presets=presets), None
+
+        if self.checkpoint == "step":
+            one_step = jax.checkpoint(one_step)
+
+        def block(s, _):
+            s, _ = jax.lax.scan(one_step, s, None, length=self.every)
+            return s, self.observe(params, s)
+
+        if self.checkpoint == "record":
+            block = jax.checkpoint(block)
+
+        if self.window:
+            def windowed(s, _):
+                s = _float_leaves_stop(s)
+                return jax.lax.scan(block, s, None, length=self.window)
+
+            n_windows, rest = divmod(self.records, self.window)
+            state, ys = jax.lax.scan(windowed, state, None, length=n_windows)
+            ys = jax.tree_util.tree_map(lambda y: y.reshape((-1,) + y.shape[2:]), ys)
+            if rest:
+                state, tail = jax.lax.scan(block, _float_leaves_stop(state), None, length=rest)
+                ys = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), ys, tail)
+        else:
+            state, ys = jax.lax.scan(block, state, None, length=self.records)
+        return ys, state
+
+    def __call__(self, params) -> dict[str, jax.Array]:
+        """The observables at ``self.times``: ``{name: (records, *shape)}``."""
+        return self._fn(params)[0]
+
+    def final_state(self, params):
+        """The state after the last step."""
+        return self._fn(params)[1]
+
+    def memory(self, loss) -> dict[str, int]:
+        """Compiled memory of ``jax.grad(loss)`` (bytes), from XLA's memory analysis."""
+        compiled = xla.jit(jax.grad(loss)).lower(self.scene.params).compile()
+        stats = compiled.memory_analysis()
+        return {"temp_bytes": int(stats.temp_size_in_bytes),
+                "argument_bytes": int(stats.argument_size_in_bytes),
+                "output_bytes": int(stats.output_size_in_bytes)}
+
+
+def interpolate(times: np.ndarray, series: jax.Array, at: np.ndarray) -> jax.Array:
+    """Linear interpolation of a recorded scalar series to other times (differentiable)."""
+    return jnp.interp(jnp.asarray(at, series.dtype), jnp.asarray(times, series.dtype),
+                      series.reshape(series.shape[0]))
+
+
+def first_nonfinite_gradient(loss_upto, params, points: int) -> tuple[str, int] | None:
+    """Which parameter's gradient is first non-finite, and from which data point on.
+
+    ``loss_upto(params, k)`` must be the loss of the first ``k`` points only, computed from
+    a rollout that stops there (a later non-finite derivative would otherwise leak in as
+    0 * inf). Bisection: about log2(points) gradient evaluations.
+    """
+    def grad(k):
+        return jax.grad(lambda p: loss_upto(p, k))(params)
+
+    full = grad(points)
+    bad = [k for k, g in full.items() if not np.all(np.isfinite(np.asarray(g)))]
+    if not bad:
+        return None
+    name = bad[0]
+    lo, hi = 0, points           # finite with lo points, non-finite with hi points
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if np.all(np.isfinite(np.asarray(grad(mid)[name]))):
+            lo = mid
+        else:
+            hi = mid
+    return name, hi - 1
+
+
+def as_params(scene, values: dict[str, Any]) -> dict[str, jax.Array]:
+    """``scene.params`` with some entries replaced (arrays of the scene's dtype)."""
+    out = dict(scene.params)
+    for k, v in values.items():
+        if k not in out:
+            raise GradientError(f"'{k}' is not a parameter of the scene; parameters are "
+                                f"{sorted(out)}")
+        out[k] = jnp.asarray(v, scene.program.dtype)
+    return out
