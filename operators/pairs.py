@@ -142,6 +142,12 @@ def operand(ctx, src: PairSource, val: Val, node: Node, vector: bool = False) ->
     parity = isinstance(node, Name) and src.is_asymmetric(node.id)
     gathered = src.gather(data, parity)
     xi = data[:, None]
+    # Slots that hold no neighbour get the particle's own value, so that per-pair terms stay
+    # finite there (1/rho_j, A_j - A_i): masked sums ignore them, but reverse-mode
+    # differentiation multiplies their derivatives by zero, and 0 * inf is NaN.
+    _, _, valid = src.geometry()
+    keep = valid.reshape(valid.shape + (1,) * (gathered.ndim - 2))
+    gathered = jnp.where(keep, gathered, xi)
     if vector:
         xi, gathered = as_vector(xi, 2, dim), as_vector(gathered, 2, dim)
     return Operand(xi, gathered, tuple(xi.shape[2:]), True)
