@@ -113,7 +113,8 @@ def describe_functions(registry: Registry) -> str:
     for c in registry.constants.values():
         lines.append(f"  {c.name:<34} {'':<10} {c.doc}")
     lines.append("symbols of every scene: r (positions), id, gid, numparticles, dt, write_case, "
-                 "substeps, all_steps, e_i/e_j/e_k (basis vectors)")
+                 "substeps, all_steps, periodic_jump (wraps per axis), e_i/e_j/e_k (basis "
+                 "vectors)")
     if registry.unsupported:
         lines.append("not available: " + ", ".join(sorted(registry.unsupported)))
     return "\n".join(lines)

@@ -183,6 +183,7 @@ class Plan:
     run_condition: Expression | None
     outputs: tuple[OutputPlan, ...]
     integrate: "IntegratePlan | None" = None
+    periodic_jump: bool = False   # some expression reads the wrap counter periodic_jump
     notes: tuple[str, ...] = ()
 
     def field(self, name: str) -> FieldPlan | None:
@@ -601,7 +602,8 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
                                   "file_name_digits", 1),
         output_format="binary" if pvals["output_format"] == 1 else "ascii",
         seed=_integer(pvals["seed"], p_at["seed"], "seed"), run_condition=run_condition,
-        outputs=outputs, integrate=integrate, notes=tuple(notes))
+        outputs=outputs, integrate=integrate, periodic_jump="periodic_jump" in read,
+        notes=tuple(notes))
     setup = Setup(positions=positions, gid=gid, field_files=field_files, constant_values=values,
                   params=params, constant_exprs=const_expr,
                   variable_exprs={v.name: v.value for v in variables},

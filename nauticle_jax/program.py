@@ -66,6 +66,10 @@ class Program:
         self.carried = tuple(f.name for f in self.plan.fields if f.name in written)
         if self.n:
             self.carried = (("r",) if self.plan.r_assigned else ()) + self.carried
+        if self.plan.periodic_jump:
+            if not self.n:
+                raise CaseError("periodic_jump counts wraps of particles, but the scene has none")
+            self.carried += ("periodic_jump",)
         self.frozen_names = tuple(k for k in fshapes if k not in self.carried)
 
     # --- parameters and constants ----------------------------------------------------------
@@ -133,6 +137,8 @@ class Program:
             r = np.asarray(self.initial_values.get("r", setup.positions))
             fields["r"] = jnp.asarray(r.reshape(self.n, -1)[:, 0] if plan.dim == 1 else r,
                                       self.dtype)
+            if plan.periodic_jump:  # wraps across periodic boundaries, per axis
+                fields["periodic_jump"] = jnp.zeros_like(fields["r"])
         ctx = SceneContext(self.registry, self.dtype, self.n or None, fields=fields,
                            variables=variables, history={}, constants=consts,
                            builtins=self._builtins(), key=jax.random.fold_in(key, 1))
@@ -317,7 +323,9 @@ class Program:
             else:
                 ctx.history[name] = old
         if target == "position":
-            new, alive = self._restrict(new, alive)
+            new, alive, jumps = self._restrict(new, alive)
+            if "periodic_jump" in ctx.fields:
+                ctx.fields["periodic_jump"] = ctx.fields["periodic_jump"] + jumps
             ctx._alive = alive
             ctx.builtins = self._builtins(ctx.state.replace(alive=alive), ctx.write_case)
         if per_particle:
@@ -347,6 +355,7 @@ class Program:
         y0 = {r.name: (ctx.fields[r.name] if r.target != "variable" else ctx.variables[r.name])
               for r in block.rates}
         t0 = ctx.variables[block.time] if block.time else None
+        jumps0 = ctx.fields.get("periodic_jump")   # stage positions must not count wraps
         ks = []
         for s in range(len(b)):
             if s > 0:
@@ -359,6 +368,8 @@ class Program:
             self._solve(ctx, block.stage)
             ks.append({r.name: self._value(ctx, r.name, r.target, r.rate, r.where)
                        for r in block.rates})
+        if jumps0 is not None:
+            ctx.fields["periodic_jump"] = jumps0
         for r in block.rates:
             total = sum(b[s] * ks[s][r.name] for s in range(len(b)) if b[s] != 0)
             self._assign(ctx, r.name, r.target, y0[r.name] + dt * total)
@@ -369,10 +380,13 @@ class Program:
         """Keep positions inside the domain after ``r`` is assigned (wrap, reflect, cut off)."""
         domain = self.plan.domain
         if domain is None or (alive is None and all(k == "cutoff" for k in domain.boundary)):
-            return r, alive
+            return r, alive, jnp.zeros_like(r)
         r2 = r[:, None] if self.plan.dim == 1 else r
-        r2, alive2, _ = domain.wrap(r2, alive)
-        return (r2[:, 0] if self.plan.dim == 1 else r2), (alive2 if alive is not None else None)
+        r2, alive2, jumps = domain.wrap(r2, alive)
+        jumps = jumps.astype(r.dtype)
+        if self.plan.dim == 1:
+            r2, jumps = r2[:, 0], jumps[:, 0]
+        return r2, (alive2 if alive is not None else None), jumps
 
     def step(self, params, state: State, dt=None, write_case=None, frozen=None,
              constants=None, presets=None) -> State:

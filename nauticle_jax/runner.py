@@ -95,8 +95,9 @@ class Runner:
         fields = _host(self.program.all_fields(self.params, state))
         printed = {f.name for f in self.plan.fields if f.printable}
         out = {k: v for k, v in fields.items() if k in printed}
-        if "r" in fields:
-            out["r"] = fields["r"]
+        for name in ("r", "periodic_jump"):
+            if name in fields:
+                out[name] = fields[name]
         return out
 
     def _vtk_name(self, index: int) -> Path:

@@ -192,3 +192,37 @@ def test_hot_start_from_vtk_restores_particle_fields(tmp_path):
     scene = scene_from(hot)
     np.testing.assert_allclose(np.asarray(scene.state.fields["x"]), frames(first)["x"][-1],
                                rtol=1e-15)
+
+
+DRIFT = """
+simulation:
+  case:
+    workspace:
+      variables:
+        - dt: 0.1
+        - T: 0
+      particle_system:
+        domain: {cell_size: 1|1, minimum: 0|0, maximum: 2|2, boundary: periodic|periodic}
+        grid: {gpos: 0|0, gsize: 2|2, gip_dist: 1|1}
+      fields:
+        - v: 1.3|-0.7
+        - start: r
+        - unwrapped: r
+    equations:
+      - move: r = euler(r, v, dt)
+      - clock: T = T + dt
+      - unwrap: unwrapped = r + 2*periodic_jump
+  parameter_space:
+    simulated_time: 5
+    print_interval: 1
+"""
+
+
+def test_periodic_jump_counts_wraps_and_unwraps_positions():
+    scene = scene_from(DRIFT)
+    f = scene.fields(scene.run().state)
+    r, start = np.asarray(f["r"]), np.asarray(f["start"])
+    assert np.all((r >= 0) & (r < 2))                              # wrapped into the box
+    expected = start + 5 * np.array([1.3, -0.7])                   # 50 steps of 0.1
+    np.testing.assert_allclose(np.asarray(f["unwrapped"]), expected, atol=1e-12)
+    assert np.abs(np.asarray(f["periodic_jump"])).max() >= 3       # several wraps on x
