@@ -82,7 +82,11 @@ class Runner:
         self.scene = scene
         self.program = scene.program
         self.plan = scene.plan
-        self.params = scene.params if params is None else params
+        # parameters as strong arrays of the scene's dtype (a weakly typed Python float would
+        # change the compiled signature and recompile)
+        self.params = scene.params if params is None else {
+            k: jnp.asarray(v, scene.program.dtype) for k, v in params.items()}
+        self.custom_params = params is not None
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.vtk = vtk and self.out_dir is not None
         self.hdf5 = hdf5 and self.out_dir is not None
@@ -134,7 +138,7 @@ class Runner:
         """Initial state and frame index (from the scene, or the checkpoint when resuming)."""
         plan = self.plan
         if self.out_dir is None:
-            return self.scene.state, plan.file_start
+            return self._initial_state(), plan.file_start
         self.out_dir.mkdir(parents=True, exist_ok=True)
         h5 = self.out_dir / H5_NAME
         if resume:
@@ -154,7 +158,14 @@ class Runner:
                 scene_attrs(self.scene.case, plan, self.scene.setup, plan.dtype, __version__),
                 np.arange(plan.n) if plan.n else None, self.scene.setup.gid)
         self.series = SeriesWriter(self.out_dir, [o.file for o in plan.outputs])
-        return self.scene.state, plan.file_start
+        return self._initial_state(), plan.file_start
+
+    def _initial_state(self) -> State:
+        """The scene's initial state, rebuilt when the run has parameters of its own."""
+        if not self.custom_params:
+            return self.scene.state
+        state = self.program.init(self.params, neighbours=self.scene.state.neighbours)
+        return state.replace(time=self.scene.state.time)
 
     def restore(self, payload: dict[str, Any]) -> State:
         """A State from a checkpoint payload, checked against this scene."""
@@ -185,11 +196,17 @@ class Runner:
 
     # --- the loop ---------------------------------------------------------------------------
     def _frame_runner(self, t0: float, times: list[float]) -> FrameRunner:
+        """The frame program for this schedule (one per scene and shape: runs reuse it)."""
+        key = ("variable",)
         if self.plan.dt_mode == "fixed" and times:
             starts = [t0] + times[:-1]
             counts = [len(fixed_steps(a, b, self.plan.dt)) for a, b in zip(starts, times)]
-            return FrameRunner(self.program, max(counts), padded=len(set(counts)) > 1)
-        return FrameRunner(self.program)
+            key = (max(counts), len(set(counts)) > 1)
+        cache = self.scene.frame_runners
+        if key not in cache:
+            cache[key] = FrameRunner(self.program, *key) if key[0] != "variable" else \
+                FrameRunner(self.program)
+        return cache[key]
 
     def diagnose(self, start: State, t_start: float, t_end: float) -> tuple:
         """Replay a frame step by step to find the first non-finite value."""

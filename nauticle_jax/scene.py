@@ -159,6 +159,7 @@ class Scene:
         self.program = Program(plan, setup, self.registry, initial_values, interactions_factory)
         self.plan = self.program.plan
         self.params: dict[str, jax.Array] = self.program.default_params()
+        self.frame_runners: dict = {}   # compiled frame programs, reused by every run
         state = self.program.init(self.params)
         self.state: State = state.replace(time=jnp.asarray(t0, self.program.dtype))
         if self.plan.run_condition is not None:

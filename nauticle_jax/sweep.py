@@ -219,7 +219,10 @@ def sweep(scene, grid: dict[str, Any], outputs: list[str] | None = None, *,
     size = max(n_dev, math.ceil(size / n_dev) * n_dev)
     t_end = plan.simulated_time if simulated_time is None else simulated_time
     times = output_times(t_end, plan.print_interval)
-    runner = _BatchRunner(scene, exprs, times)
+    key = ("sweep", tuple(outputs), tuple(times))
+    runner = scene.frame_runners.get(key)
+    if runner is None:                         # compiled once per scene, outputs and schedule
+        runner = scene.frame_runners[key] = _BatchRunner(scene, exprs, times)
     mesh = None
     if n_dev > 1:
         from jax.sharding import Mesh
@@ -263,6 +266,9 @@ class _BatchRunner:
         self.state_axes = jax.tree_util.tree_map(lambda _: 0, scene.state.replace(neighbours=None))
         self.state_axes = self.state_axes.replace(neighbours=nl_axis)
         self.nl_axis = nl_axis
+        self._evaluate_jit = xla.jit(self._evaluate)
+        self._init_jit = xla.jit(self._init)
+        self._frame = self._frame_fn()
 
     def _params(self, batch, names):
         params = {}
@@ -303,12 +309,11 @@ class _BatchRunner:
             params = _shard(params, mesh, jax.tree_util.tree_map(lambda _: 0, params))
         else:
             params = jax.tree_util.tree_map(jnp.asarray, params)
-        states = xla.jit(self._init)(params)
+        states = self._init_jit(params)
         hist = {o: [] for o in self.exprs}
         bad = np.zeros(len(batch), bool)
-        evaluate = xla.jit(self._evaluate)
+        evaluate, frame_fn = self._evaluate_jit, self._frame
         t = 0.0
-        frame_fn = self._frame_fn()
         for t_end in self.times:
             states, finite, overflow = frame_fn(params, states, t, t_end)
             if bool(np.any(np.asarray(overflow))):

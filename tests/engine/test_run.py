@@ -226,3 +226,15 @@ def test_periodic_jump_counts_wraps_and_unwraps_positions():
     expected = start + 5 * np.array([1.3, -0.7])                   # 50 steps of 0.1
     np.testing.assert_allclose(np.asarray(f["unwrapped"]), expected, atol=1e-12)
     assert np.abs(np.asarray(f["periodic_jump"])).max() >= 3       # several wraps on x
+
+
+def test_runs_with_other_params_reuse_the_program_and_rebuild_the_initial_state():
+    scene = nj.load("cases/exponential_decay.yaml")
+    first = scene.run()
+    traces = scene.program.trace_count
+    second = scene.run(params={"k0": 1.0})            # a Python float: cast, not retraced
+    assert scene.program.trace_count == traces
+    y1, y2 = (np.asarray(scene.fields(r.state)["y"]) for r in (first, second))
+    assert np.all(y2 > y1)                            # slower decay with k0 = 1
+    other = nj.load("cases/exponential_decay.yaml", overrides={"k0": 1.0}).run()
+    np.testing.assert_allclose(y2, np.asarray(other.state.fields["y"]), rtol=1e-14)
