@@ -29,7 +29,11 @@ from .hostcontext import HostContext
 from .state import State
 
 DEFAULT_SKIN_FRACTION = 0.1
-DENSE_RATIO = 2.0   # use a dense (N, N+G+1) weight matrix when it is at most this x (N, K)
+# Weighted neighbour sums use a dense (N, N+G+1) matrix (a BLAS product) instead of a gather
+# when it has at most DENSE_RATIO times as many entries as the (N, K) list and at most
+# DENSE_ENTRIES entries: on this CPU the product was ~5x faster at N = 400, K = 70.
+DENSE_RATIO = 16.0
+DENSE_ENTRIES = 1 << 22
 INCLUSIVE = 1e-6    # "inclusive" radii count neighbours up to R + 1e-6, as the original
 GROWTH = 1.5  # buffers grow at least this much after an overflow
 
@@ -100,7 +104,8 @@ class PairContext:
         f = jnp.where(inside, kernel.derivative(dist, h_ij) / safe, 0.0)
         n, k = self.nl.idx.shape
         dense = None
-        if self.nl.sentinel + 1 <= DENSE_RATIO * k:  # most pairs are neighbours: a matrix
+        n_ext = self.nl.sentinel + 1
+        if n_ext <= DENSE_RATIO * k and n * n_ext <= DENSE_ENTRIES:
             dense = nb.dense_weights(self.nl, w)
         return KernelTerms(h_ij=h_ij, inside=inside, W=w, F=f, W0=w0, dense=dense)
 
