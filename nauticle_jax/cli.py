@@ -62,10 +62,15 @@ class _Progress:
         rate = info.steps / info.frame_seconds if info.frame_seconds > 0 else float("nan")
         if self.bar is not None:
             self.bar.update(self.task, completed=info.time, rate=f"{rate:,.0f} steps/s")
+        if info.left and self.bar is not None:
+            self.bar.console.print(f"t = {info.time:.6g}: {info.left} particle(s) left through a "
+                                   f"cutoff boundary ({info.alive} alive)")
         if self.log is not None:
             self.log.write(f"frame {info.index:6d}  t = {info.time:.9g}  steps {info.steps:8d}  "
                            f"total {info.total_steps:10d}  {rate:12.1f} steps/s  "
-                           f"{info.elapsed:10.2f} s\n")
+                           f"{info.elapsed:10.2f} s"
+                           + (f"  alive {info.alive} (left {info.left})" if info.alive is not None
+                              else "") + "\n")
             self.log.flush()
 
     def close(self) -> None:

@@ -38,6 +38,8 @@ class FrameInfo:
     frame_seconds: float
     elapsed: float
     state: Any = None           # the state at the end of the frame (on the device)
+    left: int = 0               # particles that left through cutoff boundaries in this frame
+    alive: int | None = None    # live particles after the frame (None: no cutoff boundary)
 
 
 @dataclass
@@ -273,6 +275,10 @@ class Runner:
                     res = runner.run_frame(self.params, state, t, t_end)
                 if not res.finite:
                     self._diverged(state, t, t_end, res)
+                left, alive = 0, None
+                if res.state.alive is not None:
+                    alive = int(np.sum(np.asarray(res.state.alive)))
+                    left = int(np.sum(np.asarray(state.alive))) - alive
                 state = res.state
                 index += 1
                 total_steps += res.steps
@@ -288,7 +294,7 @@ class Runner:
                 if self.progress is not None:
                     now = wallclock.perf_counter()
                     self.progress(FrameInfo(index, t, plan.simulated_time, res.steps, total_steps,
-                                            now - tick, now - started, state))
+                                            now - tick, now - started, state, left, alive))
                 if plan.run_condition is not None and not self.scene.evaluate_global(
                         plan.run_condition, state, self.params):
                     break

@@ -76,3 +76,76 @@ def test_cell_size_smaller_than_the_radius_is_an_error():
     text = CONVERGING.replace("Wp52220, 0.2)", "Wp52220, 0.3)")
     with pytest.raises(nj.CaseError, match="exceeds the smallest cell size"):
         Scene(case_from_text(text))
+
+
+LEAVING = """
+simulation:
+  case:
+    workspace:
+      variables:
+        - dt: 0.1
+      particle_system:
+        domain: {cell_size: 0.5|0.5, minimum: 0|0, maximum: 4|4, boundary: cutoff|periodic}
+        grid: {gpos: 0|0, gsize: 2|2, gip_dist: 0.25|0.25}
+      fields:
+        - v: 1|0
+        - rho: 0
+    equations:
+      - move: r = euler(r, v, dt)
+      - density: rho = sph_S(1, 0.0625, 1, Wp52220, 0.5)
+  parameter_space:
+    simulated_time: 1
+    print_interval: 0.5
+"""
+
+
+def test_particles_leaving_a_cutoff_boundary_are_deactivated_and_reported(tmp_path):
+    from nauticle_jax.cli import main
+
+    scene = Scene(case_from_text(LEAVING))
+    frames = []
+    result = scene.run(progress=frames.append)
+    alive = np.asarray(result.state.alive)
+    x0 = np.asarray(scene.fields(scene.state)["r"])[:, 0]
+    np.testing.assert_array_equal(alive, x0 + 1.0 < 2.0)          # moved by 1 along x
+    assert [f.left for f in frames] == [16, 16] and frames[-1].alive == 32   # 2 columns each
+    rho = np.asarray(result.state.fields["rho"])
+    assert np.all(np.isfinite(rho[alive]))
+    path = tmp_path / "scene.yaml"
+    path.write_text(LEAVING)
+    assert main(["run", str(path), "-o", str(tmp_path / "out"), "-q"]) == 0
+    log = (tmp_path / "out" / "run.log").read_text()
+    assert "alive 48 (left 16)" in log and "alive 32 (left 16)" in log
+
+
+SYMMETRIC = """
+simulation:
+  case:
+    workspace:
+      constants:
+        - dx: 0.05
+      particle_system:
+        domain: {cell_size: 0.2|0.2, minimum: 0|0, maximum: 5|5, boundary: symmetric|periodic}
+        grid: {gpos: 0|0, gsize: 1|1, gip_dist: dx|dx}
+      fields:
+        - u: 1|1
+        - out: 0
+    equations:
+      - use: out = sph_S(1, dx^2, 1, Wp52220, 0.155)
+"""
+
+
+def test_mirror_ghosts_complete_the_kernel_at_symmetric_walls():
+    scene = Scene(case_from_text(SYMMETRIC))
+    shepard = np.asarray(scene.evaluate_global("sph_S(1, dx^2, 1, Wp52220, 0.155)", scene.state))
+    # the wall sits half a spacing beyond the outer particles: mirrored, the lattice is
+    # complete, so the Shepard sum is the same everywhere
+    np.testing.assert_allclose(shepard, shepard.mean(), rtol=1e-12)
+    smooth = np.asarray(scene.evaluate_global("sph_X(u, dx^2, 1, Wp52220, 0.155)", scene.state))
+    r = np.asarray(scene.fields(scene.state)["r"])
+    near = r[:, 0] < 0.155
+    # ghosts flip the wall-normal component: a uniform (1, 1) field looks like (-1, 1) across
+    # the wall, so XSPH smoothing pulls u_x down near the wall and leaves u_y alone
+    assert np.all(smooth[near, 0] < 0) and np.max(np.abs(smooth[:, 1])) < 1e-12
+    assert np.all(smooth[r[:, 0] < 0.05, 0] < -0.1)               # the column at the wall
+    assert np.max(np.abs(smooth[(r[:, 0] > 0.2) & (r[:, 0] < 0.8), 0])) < 1e-12
