@@ -153,13 +153,18 @@ class FrameRunner:
         self._variable = xla.jit(self._frame_variable)
 
     # --- traced frame functions ------------------------------------------------------------
-    def _frame_fixed(self, params, state, dts, active, t_end):
+    def _setup(self, params, state, rows: int):
+        """What every step of a frame shares, computed once before its time loop."""
         prog = self.program
         frozen = prog.frozen(params)
         consts = prog.constants(params)
         state = self._frame_start(state, frozen)
         presets = prog.pair_presets(params, state, frozen, consts)
-        bufs = self.recorder.empty(params, state, frozen, dts.shape[0])
+        return state, frozen, consts, presets, self.recorder.empty(params, state, frozen, rows)
+
+    def _frame_fixed(self, params, state, dts, active, t_end):
+        prog = self.program
+        state, frozen, consts, presets, bufs = self._setup(params, state, dts.shape[0])
         n_active = jnp.sum(active)
 
         def body(carry, x):
@@ -187,11 +192,7 @@ class FrameRunner:
 
     def _frame_variable(self, params, state, t_end, rows_hint):
         prog = self.program
-        frozen = prog.frozen(params)
-        consts = prog.constants(params)
-        state = self._frame_start(state, frozen)
-        presets = prog.pair_presets(params, state, frozen, consts)
-        bufs = self.recorder.empty(params, state, frozen, rows_hint.shape[0])
+        state, frozen, consts, presets, bufs = self._setup(params, state, rows_hint.shape[0])
         t_end = jnp.asarray(t_end, prog.dtype)
 
         def cond(carry):

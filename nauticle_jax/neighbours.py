@@ -526,24 +526,24 @@ def allocate(spec: NeighbourSpec, r, alive=None) -> NeighbourList:
     return dataclasses.replace(full, idx=full.idx[:, :k])
 
 
+def _empty(r, alive, capacity: int, ghost_capacity: int, cell_capacity) -> NeighbourList:
+    """A list of the given sizes holding no neighbours (to be filled by ``_rebuild``)."""
+    n, d = r.shape
+    sentinel = n + ghost_capacity
+    return NeighbourList(
+        idx=jnp.full((n, capacity), sentinel, jnp.int32),
+        ghost_src=jnp.full((ghost_capacity,), sentinel, jnp.int32),
+        ghost_sign=jnp.ones((ghost_capacity, d), r.dtype),
+        ghost_offset=jnp.zeros((ghost_capacity, d), r.dtype),
+        reference=r, alive=alive, ghost_count=jnp.zeros((), jnp.int32),
+        did_overflow=jnp.zeros((), bool), cell_capacity=cell_capacity)
+
+
 @functools.partial(jax.jit, static_argnums=(0, 3, 4, 5))
 def _build_full(spec: NeighbourSpec, r, alive, n_slots: int, cell_capacity, k_max: int):
     """Build at a column capacity that cannot overflow; return the list and the row occupancy."""
-    n, d = r.shape
-    sentinel = n + n_slots
-    empty = NeighbourList(
-        idx=jnp.full((n, k_max), sentinel, jnp.int32),
-        ghost_src=jnp.full((n_slots,), sentinel, jnp.int32),
-        ghost_sign=jnp.ones((n_slots, d), r.dtype),
-        ghost_offset=jnp.zeros((n_slots, d), r.dtype),
-        reference=r,
-        alive=alive,
-        ghost_count=jnp.zeros((), jnp.int32),
-        did_overflow=jnp.zeros((), bool),
-        cell_capacity=cell_capacity,
-    )
-    nl = _rebuild(spec, empty, r, alive)
-    occupancy = jnp.max(jnp.sum(nl.idx < sentinel, axis=1), initial=0)
+    nl = _rebuild(spec, _empty(r, alive, k_max, n_slots, cell_capacity), r, alive)
+    occupancy = jnp.max(jnp.sum(nl.idx < nl.sentinel, axis=1), initial=0)
     return nl, occupancy
 
 
@@ -750,13 +750,5 @@ def allocate_sized(spec: NeighbourSpec, r, alive, capacity: int, ghost_capacity:
     """
     r = lax.stop_gradient(_check_positions(spec, r))
     alive = _alive_mask(alive, r.shape[0])
-    n, d = r.shape
-    sentinel = n + ghost_capacity
-    empty = NeighbourList(
-        idx=jnp.full((n, capacity), sentinel, jnp.int32),
-        ghost_src=jnp.full((ghost_capacity,), sentinel, jnp.int32),
-        ghost_sign=jnp.ones((ghost_capacity, d), r.dtype),
-        ghost_offset=jnp.zeros((ghost_capacity, d), r.dtype),
-        reference=r, alive=alive, ghost_count=jnp.zeros((), jnp.int32),
-        did_overflow=jnp.zeros((), bool), cell_capacity=cell_capacity)
+    empty = _empty(r, alive, capacity, ghost_capacity, cell_capacity)
     return jax.jit(functools.partial(rebuild, spec))(empty, r, alive)
