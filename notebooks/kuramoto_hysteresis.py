@@ -38,9 +38,7 @@
 # `$NAUTICLE_NOTEBOOK_OUTPUT`).
 
 # %%
-import os
 import time
-from pathlib import Path
 
 import matplotlib
 
@@ -50,20 +48,7 @@ import numpy as np  # noqa: E402
 
 import nauticle_jax as nj  # noqa: E402
 
-
-def repository_root() -> Path:
-    """The repository root, whether run as a script or from a notebook in notebooks/."""
-    here = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
-    for folder in (here, *here.parents):
-        if (folder / "cases" / "kuramoto_q046.yaml").exists():
-            return folder
-    raise FileNotFoundError("run this notebook from inside the nauticle-jax repository")
-
-
-ROOT = repository_root()
-QUICK = os.environ.get("NAUTICLE_NOTEBOOK_QUICK", "") not in ("", "0")
-OUTPUT = Path(os.environ.get("NAUTICLE_NOTEBOOK_OUTPUT", ROOT / "notebooks" / "output"))
-OUTPUT.mkdir(parents=True, exist_ok=True)
+from _setup import OUTPUT, QUICK, ROOT  # noqa: E402  (notebooks/_setup.py)
 
 # %% [markdown]
 # ## Sizes
