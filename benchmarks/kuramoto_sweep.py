@@ -4,7 +4,7 @@ For K evenly spaced on [0, 24] (64 values by default; ic = 1, N = 20 x 20, RK4, 
 5000 steps) it times
 
   (a)  ``nj.sweep(scene, {"K": values}, outputs=["Rbar"])`` (compile included), a second,
-       identical call (the engine caches nothing between sweep calls, so it compiles again),
+       identical call (it reuses the program compiled by the first, cached on the scene),
        and (a') the sweep's vmapped frame function compiled beforehand (execution only);
   (b1) ``nj.load(..., overrides={"K": k})`` + ``scene.run()`` per value (load and compile
        every time);
@@ -265,7 +265,7 @@ def main() -> None:
         res2 = nj.sweep(scene, {"K": ks}, outputs=["Rbar"])
         sweep2_s = time.perf_counter() - t
         rep_diff = float(np.max(np.abs(np.asarray(res2.outputs["Rbar"]).reshape(-1) - rbar_a)))
-        print(f"(a)  nj.sweep, second call:           {sweep2_s:9.2f} s  (compiles again; "
+        print(f"(a)  nj.sweep, second call:           {sweep2_s:9.2f} s  (compiled program reused; "
               f"|dRbar| {rep_diff:.1e})", flush=True)
     reused_compile, reused_s, rbar_a2 = vmapped_reused(scene, ks)
     print(f"(a') vmapped frames, compiled reused: {reused_s:9.2f} s  (compiled beforehand in "

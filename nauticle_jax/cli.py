@@ -249,8 +249,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a fixed time step (required when an equation assigns dt)")
     p.add_argument("--window", type=int, metavar="RECORDS",
                    help="stop gradients every RECORDS steps (truncated backpropagation)")
-    p.add_argument("--checkpoint", choices=("none", "step", "record"), default="none",
-                   help="jax.checkpoint every step (or record) to bound memory")
+    p.add_argument("--checkpoint", choices=("none", "step", "record"), default="step",
+                   help="jax.checkpoint every step (default) or record to bound memory; "
+                        "none stores every intermediate")
     p.add_argument("-o", "--output-dir", metavar="DIR",
                    help="where to write fit.json, fit_history.csv, fit.png")
     p.add_argument("--no-plot", action="store_true")

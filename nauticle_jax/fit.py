@@ -169,7 +169,7 @@ class FitResult:
 
 def fit(scene, initial: dict[str, float | None], target: Target, observable: str, *,
         optimizer: str = "adam", steps: int = 100, lr: float = 0.05, tol: float = 1e-6,
-        gtol: float = 1e-10, dt: float | None = None, checkpoint: str | None = None,
+        gtol: float = 1e-10, dt: float | None = None, checkpoint: str | None = "step",
         window: int | None = None, progress: Callable[[dict], None] | None = None) -> FitResult:
     """Fit scene parameters so that ``observable`` follows ``target`` (see module docstring).
 

@@ -10,9 +10,13 @@ through the pair geometry, not through the list). Scenes whose equations assign 
 are differentiated in their *fixed-dt form* (:func:`fixed_dt_form`): the ``dt`` equation
 is dropped and every step has the given length.
 
-``checkpoint="step"`` wraps every step in ``jax.checkpoint`` and ``checkpoint="record"``
-every block of ``every`` steps: reverse mode then stores one state per step (or per block)
-instead of every intermediate, at the cost of recomputing the forward pass once.
+``checkpoint="step"`` (the default) wraps every step in ``jax.checkpoint`` and
+``checkpoint="record"`` every block of ``every`` steps: reverse mode then stores one state
+per step (or per block) instead of every intermediate, at the cost of recomputing the
+forward pass once; ``checkpoint=None`` stores everything. On the L/dx = 50 Taylor-Green
+rollout (benchmarks/gradient_cost.py) "step" needed 1 MB per step against 65 MB without,
+and the gradient was also about 3.5x faster (less memory traffic). The forward pass is the
+same in every mode.
 ``window=W`` stops gradients at the state every ``W`` records (truncated backpropagation),
 which keeps gradients of long chaotic rollouts bounded.
 """
@@ -63,7 +67,7 @@ class Rollout:
 
     def __init__(self, scene, *, steps: int | None = None, t_end: float | None = None,
                  observables: list[str] | dict[str, str] | None = None, every: int = 1,
-                 checkpoint: str | None = None, window: int | None = None,
+                 checkpoint: str | None = "step", window: int | None = None,
                  dt: float | None = None):
         if scene.plan.dt_mode == "variable":
             if dt is None:

@@ -139,7 +139,7 @@ def test_fit_command_reads_a_csv_target_and_writes_results(tmp_path, tgv, capsys
 
 def test_checkpointing_reduces_gradient_memory(tgv):
     loss_of = lambda roll: (lambda p: roll(p)["E"][-1])
-    plain = Rollout(tgv, steps=40, observables={"E": ENERGY}, dt=5e-4)
+    plain = Rollout(tgv, steps=40, observables={"E": ENERGY}, dt=5e-4, checkpoint=None)
     stepwise = Rollout(tgv, steps=40, observables={"E": ENERGY}, dt=5e-4, checkpoint="step")
     assert stepwise.memory(loss_of(stepwise))["temp_bytes"] < \
         plain.memory(loss_of(plain))["temp_bytes"]

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import time
 
 import jax
 import jax.numpy as jnp
@@ -514,26 +513,16 @@ def test_pair_geometry_masked_slots_are_safe():
     assert np.all(np.isfinite(grad)) and np.abs(grad).sum() > 0
 
 
-# ------------------------------------------------------------------------------------ timing
-def test_rebuild_time_100x100_periodic_lattice():
-    """Measure (print) a jitted forced rebuild; assert only that the result is right."""
+# ---------------------------------------------------------------------------- large lattice
+def test_forced_rebuild_on_100x100_periodic_lattice_finds_28_neighbours_each():
+    """A jitted forced rebuild of a 10,000-particle periodic lattice (timed in benchmarks/)."""
     dx = 0.01
     spec = NeighbourSpec(Domain((0.0, 0.0), (1.0, 1.0), ("periodic", "periodic")), 3.1 * dx, 0.5 * dx)
     r = jnp.asarray(lattice_positions("2d-periodic|symmetric", dx=dx, lower=(0.0, 0.0), upper=(1.0, 1.0)))
     assert r.shape == (10000, 2)
     nl = allocate(spec, r)
     stale = dataclasses.replace(nl, reference=nl.reference + spec.skin)  # forces a rebuild
-    fn = jax.jit(update, static_argnums=0)
-    out = jax.block_until_ready(fn(spec, stale, r))
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(fn(spec, stale, r))
-        times.append(time.perf_counter() - t0)
-    print(
-        f"\n[neighbours] forced rebuild, 100x100 periodic lattice, radius 3.1 dx, skin 0.5 dx: "
-        f"median {1e3 * np.median(times):.1f} ms (K = {nl.capacity}, cell capacity {nl.cell_capacity})"
-    )
+    out = jax.block_until_ready(jax.jit(update, static_argnums=0)(spec, stale, r))
     np.testing.assert_array_equal(np.asarray(out.reference), np.asarray(r))
     _, dist, mask = pair_geometry_jit(spec, out, r)
     per_row = np.sum(np.asarray(mask & (dist < spec.radius)), axis=1)
