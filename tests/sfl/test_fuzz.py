@@ -123,9 +123,11 @@ def test_non_ascii_digits_and_spaces_are_not_sfl():
 
 NAMES = ["a", "b", "c", "x"]
 FUNCS = {"sin": 1, "cos": 1, "exp": 1, "abs": 1, "max": 2}
+# No subnormal numbers: XLA on CPU flushes them to zero (0/2.2e-309 is 0/0 = nan there, 0 in
+# numpy), a property of the platform, not of SFL.
 NUMBER_TEXTS = st.one_of(
     st.integers(0, 20).map(str),
-    st.floats(0, 50, allow_nan=False, allow_infinity=False).map(repr),
+    st.floats(0, 50, allow_nan=False, allow_infinity=False, allow_subnormal=False).map(repr),
     st.sampled_from(["0.5", ".25", "3.", "1e-3", "2.5E+1", "007", "1e0"]),
 )
 
@@ -249,7 +251,7 @@ def sensitivity(t, env, rng):
     return spread
 
 
-values = st.floats(-10, 10, allow_nan=False, allow_infinity=False)
+values = st.floats(-10, 10, allow_nan=False, allow_infinity=False, allow_subnormal=False)
 
 
 @VALID
