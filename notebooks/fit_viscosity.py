@@ -43,7 +43,7 @@ import numpy as np  # noqa: E402
 
 import nauticle_jax as nj  # noqa: E402
 
-from _setup import OUTPUT, QUICK, ROOT  # noqa: E402  (notebooks/_setup.py)
+from _setup import OUTPUT, QUICK, ROOT, print_fit_progress  # noqa: E402  (notebooks/_setup.py)
 
 ENERGY = "fsum(mass*transpose(v)*v)/2/E0"     # E/E0, the observable (and the target)
 DT = 5e-4
@@ -85,14 +85,9 @@ print(f"{scene.plan.n} particles; target: {len(target.times)} samples, E/E0 from
 # machine the gradient is also several times faster (`benchmarks/gradient_cost.py`).
 
 # %%
-def progress(row):
-    print(f"  iter {row['iteration']:3d}  loss {row['loss']:.3e}  |grad| {row['grad_norm']:.2e}"
-          f"  nu = {row['params']['nu']:.8f}", flush=True)
-
-
 started = time.perf_counter()
 result = nj.fit(scene, {"nu": NU_START}, target, ENERGY, dt=DT, optimizer="lbfgs", steps=25,
-                checkpoint="step", progress=progress)
+                checkpoint="step", progress=print_fit_progress)
 fit_seconds = time.perf_counter() - started
 nu_fit = result.values["nu"]
 rel_err = nu_fit / NU_TRUE - 1

@@ -45,7 +45,7 @@ import numpy as np  # noqa: E402
 
 import nauticle_jax as nj  # noqa: E402
 
-from _setup import OUTPUT, QUICK, ROOT  # noqa: E402  (notebooks/_setup.py)
+from _setup import OUTPUT, QUICK, ROOT, print_fit_progress  # noqa: E402  (notebooks/_setup.py)
 
 ENERGY = "fsum(mass*transpose(v)*v)/2/E0"
 DT = 5e-4
@@ -115,14 +115,9 @@ print(f"target from {target.source}: {len(target.times)} points; expected scatte
       f"fitted nu from the noise: {sigma_nu:.2e} ({sigma_nu / NU_TRUE:.2%} of nu)")
 
 
-def progress(row):
-    print(f"  iter {row['iteration']:3d}  loss {row['loss']:.3e}  |grad| {row['grad_norm']:.2e}"
-          f"  nu = {row['params']['nu']:.8f}", flush=True)
-
-
 started = time.perf_counter()
 result = nj.fit(scene, {"nu": NU_START}, target, ENERGY, dt=DT, optimizer="lbfgs", steps=25,
-                checkpoint="step", gtol=GTOL, progress=progress)
+                checkpoint="step", gtol=GTOL, progress=print_fit_progress)
 fit_seconds = time.perf_counter() - started
 nu_fit = result.values["nu"]
 rel_err = nu_fit / NU_TRUE - 1
