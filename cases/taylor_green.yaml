@@ -12,8 +12,10 @@
 #
 # Checks (tests/physics/test_taylor_green.py, benchmarks/tgv_accuracy.py): E/E0 against
 # exp(-16 pi^2 nu t) (0.6738 at t = 0.5, 0.4540 at t = 1); measured at L/dx = 100:
-# |E/E0 - exact| = 0.0028 at t = 0.5 and 0.0004 at t = 1 (L1 velocity error 0.8 %); at
-# L/dx = 50 (cases/taylor_green_coarse.yaml): 0.017 and 0.014 (L1 2.1 %).
+# |E/E0 - exact| = 0.0028 at t = 0.5 and 0.0006 at t = 1 (L1 velocity error 0.8 %); at
+# L/dx = 50 (cases/taylor_green_coarse.yaml): 0.017 and 0.014 (L1 2.1 %). The last digit moves
+# with round-off (an earlier build gave 0.0004 at t = 1): the particle arrangement amplifies
+# round-off to ~1e-4 in E/E0 by t = 0.5 (benchmarks/tgv_sensitivity.py).
 simulation:
   case:
     workspace:
