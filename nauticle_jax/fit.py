@@ -206,8 +206,7 @@ def fit(scene, initial: dict[str, float | None], target: Target, observable: str
 
     def series(p, points=len(target.times)):
         roll, _ = rollout_for(points)
-        y0 = jnp.asarray(roll.scene.evaluate_global(roll.observables["y"],
-                                                    roll.initial_state(p), p), dtype)
+        y0 = jnp.asarray(roll.observe(p, roll.initial_state(p))["y"], dtype)
         ys = roll(p)["y"].reshape(-1)
         return jnp.concatenate([y0.reshape(1), ys])
 
@@ -226,7 +225,8 @@ def fit(scene, initial: dict[str, float | None], target: Target, observable: str
     loss = xla.jit(lambda th: loss_upto(th))
     theta = {n: jnp.asarray(math.log(start[n]) if log_scale[n] else start[n], dtype)
              for n in names}
-    model_initial = np.asarray(xla.jit(series)(to_params(theta)))
+    series_jit = xla.jit(series)
+    model_initial = np.asarray(series_jit(to_params(theta)))
     if optimizer == "adam":
         opt = optax.adam(lr)
         value_and_grad = xla.jit(jax.value_and_grad(loss))
@@ -249,7 +249,8 @@ def fit(scene, initial: dict[str, float | None], target: Target, observable: str
             value, grads = value_and_grad(theta)
         value = float(value)
         grad_norm = float(jnp.sqrt(sum(jnp.sum(g * g) for g in grads.values())))
-        current = {n: float(np.asarray(to_params(theta)[n])) for n in names}
+        now = to_params(theta)
+        current = {n: float(np.asarray(now[n])) for n in names}
         if not math.isfinite(value) or not math.isfinite(grad_norm):
             where = first_nonfinite_gradient(loss_upto, theta, len(target.times)) \
                 if math.isfinite(value) else None
@@ -291,6 +292,6 @@ def fit(scene, initial: dict[str, float | None], target: Target, observable: str
     result.values = {n: float(np.asarray(final[n])) for n in names}
     result.model_times = rollout_for(len(target.times))[1]
     result.model_initial = model_initial
-    result.model_final = np.asarray(xla.jit(series)(final))
+    result.model_final = np.asarray(series_jit(final))
     result.seconds = time.perf_counter() - started
     return result

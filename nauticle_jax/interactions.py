@@ -59,11 +59,15 @@ class PairContext:
     def positions(self) -> jax.Array:
         return self.r
 
-    def geometry(self):
+    def _refresh_list(self) -> None:
+        """Bring the list up to date after ``r`` was assigned (rebuilt only if needed)."""
         if self.moved:
             self.nl = nb.update(self.owner.spec, self.nl, self.r, self.alive)
             self.moved = False
             self._geometry = None
+
+    def geometry(self):
+        self._refresh_list()
         if self._geometry is None:
             r_ji, dist, mask = nb.pair_geometry(self.owner.spec, self.nl, self.r)
             valid = mask & (dist > SELF_DISTANCE)
@@ -136,9 +140,7 @@ class PairContext:
 
     def final_list(self) -> nb.NeighbourList:
         """The neighbour list for the state after the step."""
-        if self.moved:
-            self.nl = nb.update(self.owner.spec, self.nl, self.r, self.alive)
-            self.moved = False
+        self._refresh_list()
         return self.nl
 
 

@@ -285,7 +285,7 @@ class _BatchRunner:
         nl = self.scene.state.neighbours
 
         def one(p):
-            state = self.prog.init(p, neighbours=nl if nl is not None else None)
+            state = self.prog.init(p, neighbours=nl)
             return state.replace(neighbours=None)
 
         states = jax.vmap(one)(params)

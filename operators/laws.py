@@ -16,8 +16,7 @@ from sfl.ast import to_text
 from sfl.errors import ArgumentProblem
 from sfl.registry import FunctionSpec, Registry
 
-from .kernels import kernel_by_id
-from .pairs import finish, source, static_int
+from .pairs import finish, select_kernel, source
 
 
 def kuramoto(ctx, call, args):
@@ -28,13 +27,7 @@ def kuramoto(ctx, call, args):
         raise ArgumentProblem("kuramoto needs a scalar phase per particle", arg=0)
     if radius.tshape != ():
         raise ArgumentProblem("the radius must be a scalar", arg=1)
-    try:
-        kernel = kernel_by_id(static_int(kern, "the kernel"))
-    except ValueError as err:
-        raise ArgumentProblem(str(err), arg=2, shape=False) from None
-    if kernel.dim != src.dim:
-        raise ArgumentProblem(f"kernel {kernel.name} is {kernel.dim}-D but the scene is "
-                              f"{src.dim}-D", arg=2, shape=False)
+    kernel = select_kernel(src, kern, 2)
     terms = src.kernel_terms(kernel, radius, to_text(call.args[1]), inclusive=True)
     # sin(t_j - t_i) = sin t_j cos t_i - cos t_j sin t_i: N sines and cosines instead of N*K
     t = jnp.asarray(ctx.per_particle_data(theta), ctx.dtype)

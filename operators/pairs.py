@@ -30,6 +30,8 @@ from sfl.ast import Name, Node
 from sfl.errors import ArgumentProblem
 from sfl.evaluator import Val, canonical_shape
 
+from .kernels import Kernel, kernel_by_id
+
 SELF_DISTANCE = 1e-6  # pairs closer than this are the particle itself (as the original)
 
 
@@ -168,3 +170,16 @@ def static_int(val: Val, what: str) -> int:
     if x != int(x):
         raise ArgumentProblem(f"{what} must be an integer, got {x:g}", shape=False)
     return int(x)
+
+
+def select_kernel(src: PairSource, val: Val, arg: int) -> Kernel:
+    """The kernel an operator's argument ``arg`` selects (known before the run, of the
+    scene's dimension); errors point at that argument."""
+    try:
+        kernel = kernel_by_id(static_int(val, "the kernel"))
+    except ValueError as err:
+        raise ArgumentProblem(str(err), arg=arg, shape=False) from None
+    if kernel.dim != src.dim:
+        raise ArgumentProblem(f"kernel {kernel.name} is {kernel.dim}-D but the scene is "
+                              f"{src.dim}-D", arg=arg, shape=False)
+    return kernel

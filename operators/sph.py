@@ -19,8 +19,8 @@ from sfl.errors import ArgumentProblem
 from sfl.evaluator import describe_shape
 from sfl.registry import FunctionSpec, Registry
 
-from .kernels import kernel_by_id
-from .pairs import finish, neighbour_sum, operand, pair, scalar_operand, source, static_int
+from .pairs import (finish, neighbour_sum, operand, pair, scalar_operand, select_kernel,
+                    source)
 
 FIVE = "A, m, rho, kernel, h"
 SIX = "B, A, m, rho, kernel, h"
@@ -34,14 +34,7 @@ class _Pairs:
         src = self.src = source(ctx)
         a, m, rho, kern, h = args[lead:]
         nodes = call.args[lead:]
-        kid = static_int(kern, "the kernel")
-        try:
-            kernel = kernel_by_id(kid)
-        except ValueError as err:
-            raise ArgumentProblem(str(err), arg=lead + 3, shape=False) from None
-        if kernel.dim != src.dim:
-            raise ArgumentProblem(f"kernel {kernel.name} is {kernel.dim}-D but the scene is "
-                                  f"{src.dim}-D", arg=lead + 3, shape=False)
+        kernel = select_kernel(src, kern, lead + 3)
         if h.tshape != ():
             raise ArgumentProblem("the radius h must be a scalar", arg=lead + 4)
         self.kernel = kernel
