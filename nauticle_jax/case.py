@@ -582,7 +582,7 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
 
 def load_case(path: str | Path, reserved: set[str] | None = None) -> Case:
     """Read and validate a scene file. ``reserved`` are the vocabulary's names (functions...)."""
-    from sfl.registry import default_registry
+    from operators import default_registry
 
     reserved = default_registry().reserved() if reserved is None else reserved
     text, tree = read(path)
@@ -591,7 +591,7 @@ def load_case(path: str | Path, reserved: set[str] | None = None) -> Case:
 
 def case_from_text(text: str, file: Path | None = None, reserved: set[str] | None = None) -> Case:
     """Validate scene text (for tests and for scenes stored inside output files)."""
-    from sfl.registry import default_registry
+    from operators import default_registry
 
     reserved = default_registry().reserved() if reserved is None else reserved
     return case_from_tree(loads(text, str(file) if file else "<scene>"), text, file, reserved)

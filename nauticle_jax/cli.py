@@ -117,7 +117,7 @@ def cmd_plan(args) -> int:
 
 
 def cmd_functions(args) -> int:
-    from sfl.registry import default_registry
+    from operators import default_registry
 
     from .describe import describe_functions
 

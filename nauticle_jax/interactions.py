@@ -10,7 +10,6 @@ list itself is rebuilt only when a particle moved more than ``skin/2``).
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field
 
 import jax
@@ -20,10 +19,12 @@ import numpy as np
 from operators.kernels import kernel_by_id
 from operators.pairs import SELF_DISTANCE, KernelTerms
 from sfl import Val
-from sfl.ast import Expression, Name, to_text
+from sfl.ast import Node
 from sfl.evaluator import evaluate_expression
+from sfl.registry import Registry
 
 from . import neighbours as nb
+from .analysis import names_in
 from .errors import CapacityError, CaseError
 from .hostcontext import HostContext
 from .state import State
@@ -81,14 +82,16 @@ class PairContext:
     def is_asymmetric(self, name: str) -> bool:
         return name in self.owner.asymmetric
 
-    def kernel_terms(self, kernel, h: Val, key: str, inclusive: bool = False) -> KernelTerms:
-        cache_key = (kernel.id, key, h.per_particle, inclusive)
+    def kernel_terms(self, kernel, h: Val, radius_node: Node,
+                     inclusive: bool = False) -> KernelTerms:
+        # syntax trees compare by structure (not by source position): equal radius
+        # expressions share one entry; the entry depends on the symbols inside the tree
+        cache_key = (kernel.id, radius_node, h.per_particle, inclusive)
         hit = self._kernels.get(cache_key)
         if hit is not None:
             return hit[1]
         terms = self._kernel_terms(kernel, h, inclusive)
-        names = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", key))
-        self._kernels[cache_key] = (names, terms)
+        self._kernels[cache_key] = (names_in(radius_node), terms)
         return terms
 
     def _kernel_terms(self, kernel, h: Val, inclusive: bool) -> KernelTerms:
@@ -144,26 +147,52 @@ class PairContext:
         return self.nl
 
 
+def interaction_radius(plan, constant_values: dict, registry: Registry) -> tuple[float, str]:
+    """The largest radius argument of the scene's pair operators, and a note for ``plan``.
+
+    Radii that use only constants are evaluated before the run; if any radius varies (a
+    field or variable), neighbours are searched within the smallest cell size.
+    """
+    host = HostContext(registry, np.float64, constant_values, {}, "a radius")
+    known = set(constant_values) | set(registry.constants)
+    radii, unknown = [], []
+    for need in plan.pair_needs:
+        if need.radius_names <= known:
+            val = evaluate_expression(need.radius_expression(), host,
+                                      where=f"the radius of {need.function}")
+            radii.append(float(np.max(val.static)))
+        else:
+            unknown.append(need.radius_text)
+    cell = min(plan.cell_size)
+    if unknown or not radii:
+        return cell, (f"radius {', '.join(dict.fromkeys(unknown))} varies per particle: "
+                      f"neighbours are searched within the cell size {cell:g}")
+    return max(radii), f"largest radius {max(radii):g} (cell size {cell:g})"
+
+
 class Interactions:
-    """Static neighbour configuration of a scene, and the hooks the Program calls."""
+    """Static neighbour configuration of a scene, and the hooks the Program calls.
+
+    Built from the Plan alone (it holds no reference back to the Program): ``radius`` from
+    :func:`interaction_radius`, ``skin`` from ``domain.skin`` (default a fraction of the
+    radius), ``initial_positions`` ``(N, d)`` for the list of the initial state.
+    """
 
     capacity_multiplier = 1.25  # head-room of freshly allocated buffers over the measured need
 
-    def __init__(self, program):
-        plan = program.plan
-        self.program = program
+    def __init__(self, plan, radius: float, radius_note: str, skin: float | None,
+                 initial_positions: np.ndarray, dtype):
         self.plan = plan
         if plan.domain is None:
             raise CaseError("neighbour operators need a particle_system with a domain")
         self.dim = plan.dim
-        self.radius, self.radius_note = self._radius(program)
+        self.radius, self.radius_note = radius, radius_note
         cell = min(plan.cell_size)
         if self.radius > cell * (1 + 1e-9) + 1e-6:  # the original's inclusive d < R + 1e-6
             raise CaseError(
                 f"the largest interaction radius {self.radius:g} exceeds the smallest cell size "
                 f"{cell:g}: cell_size must be at least the largest radius an operator uses",
                 hint="increase domain.cell_size (and minimum/maximum, which are in cell units)")
-        skin = program.setup.skin
         self.skin = DEFAULT_SKIN_FRACTION * self.radius if skin is None else skin
         try:
             self.spec = nb.NeighbourSpec(plan.domain, self.radius, self.skin,
@@ -172,30 +201,15 @@ class Interactions:
             raise CaseError(f"{err}", hint="enlarge the periodic domain or reduce the radius "
                             "(or domain.skin)") from None
         self.asymmetric = {f.name for f in plan.fields if not f.symmetric}
+        self._r0 = np.asarray(initial_positions, dtype=dtype).reshape(len(initial_positions), -1)
         self._initial = None
 
-    def _radius(self, program):
-        """The largest radius argument, evaluated before the run when it uses only constants."""
-        plan, setup = self.plan, program.setup
-        host = HostContext(program.registry, np.float64, setup.constant_values, {}, "a radius")
-        radii, unknown = [], []
-        for _, expr, where in plan.expressions():
-            for call in expr.calls():
-                spec = program.registry.function(call.func)
-                if spec is None or spec.radius_arg is None or spec.radius_arg >= len(call.args):
-                    continue
-                node = call.args[spec.radius_arg]
-                names = {n.id for n in node.walk() if isinstance(n, Name)}
-                if names <= set(setup.constant_values) | set(program.registry.constants):
-                    val = evaluate_expression(Expression(expr.text, node), host, where=where)
-                    radii.append(float(np.max(val.static)))
-                else:
-                    unknown.append(to_text(node))
-        cell = min(plan.cell_size)
-        if unknown or not radii:
-            return cell, (f"radius {', '.join(unknown)} varies per particle: neighbours are "
-                          f"searched within the cell size {cell:g}")
-        return max(radii), f"largest radius {max(radii):g} (cell size {cell:g})"
+    @classmethod
+    def for_scene(cls, plan, setup, registry: Registry, initial_values: dict) -> "Interactions":
+        """The neighbour configuration of a planned scene (its radius, skin and positions)."""
+        radius, note = interaction_radius(plan, setup.constant_values, registry)
+        r0 = initial_values.get("r", setup.positions)
+        return cls(plan, radius, note, setup.skin, np.asarray(r0), plan.dtype)
 
     # --- host side ------------------------------------------------------------------------------
     def attach(self, state: State, fields, sizes: tuple | None = None) -> State:
@@ -246,10 +260,8 @@ class Interactions:
     def initial_list(self) -> nb.NeighbourList:
         """The list of the scene's initial positions (allocated once, on the host)."""
         if self._initial is None:
-            r0 = self.program.initial_values.get("r", self.program.setup.positions)
-            r0 = np.asarray(r0, dtype=self.program.dtype).reshape(self.program.n, -1)
             with jax.ensure_compile_time_eval():
-                self._initial = nb.allocate(self.spec, jnp.asarray(r0))
+                self._initial = nb.allocate(self.spec, jnp.asarray(self._r0))
         return self._initial
 
     def initial_context(self, r) -> PairContext:
@@ -273,38 +285,30 @@ class Interactions:
             pc._kernels = dict(kernels)
         return pc
 
-    def frame_presets(self, state: State, fields, evaluate):
+    def frame_presets(self, state: State, fields, evaluate, changing: set[str]):
         """Pair data that stays valid for a whole frame, computed once before its time loop.
 
         Only when the particles never move: the geometry, and the kernel terms of every
-        neighbour call whose radius uses constants and never-written fields only.
-        ``evaluate(expr)`` evaluates an SFL expression in the frame's starting context.
+        pair call whose radius uses none of the names in ``changing`` (the symbols that
+        change during a frame). ``evaluate(expr)`` evaluates an SFL expression in the
+        frame's starting context.
         """
         if self.plan.r_assigned:
             return None
         pc = self.begin(state, fields)
         pc.geometry()
-        carried = set(self.program.carried) | {v.name for v in self.plan.variables}
-        registry = self.program.registry
-        for _, expr, _ in self.plan.expressions():
-            for call in expr.calls():
-                spec = registry.function(call.func)
-                if spec is None or spec.radius_arg is None or spec.kernel_arg is None:
-                    continue
-                if max(spec.radius_arg, spec.kernel_arg) >= len(call.args):
-                    continue
-                node = call.args[spec.radius_arg]
-                if {n.id for n in node.walk() if isinstance(n, Name)} & carried:
-                    continue
-                kernel_val = evaluate(Expression(expr.text, call.args[spec.kernel_arg]))
-                h_val = evaluate(Expression(expr.text, node))
-                if kernel_val.static is None or h_val.tshape != ():
-                    continue
-                try:
-                    kernel = kernel_by_id(int(float(kernel_val.static.reshape(-1)[0])))
-                except ValueError:
-                    continue  # the operator itself reports a bad kernel when it is traced
-                pc.kernel_terms(kernel, h_val, to_text(node), spec.radius_inclusive)
+        for need in self.plan.pair_needs:
+            if need.kernel is None or need.radius_names & changing:
+                continue
+            kernel_val = evaluate(need.kernel_expression())
+            h_val = evaluate(need.radius_expression())
+            if kernel_val.static is None or h_val.tshape != ():
+                continue
+            try:
+                kernel = kernel_by_id(int(float(kernel_val.static.reshape(-1)[0])))
+            except ValueError:
+                continue  # the operator itself reports a bad kernel when it is traced
+            pc.kernel_terms(kernel, h_val, need.radius, need.requirement.inclusive)
         return pc.presets()
 
     def after_assign(self, pc: PairContext, name: str, fields, alive) -> PairContext:

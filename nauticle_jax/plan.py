@@ -22,12 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
-from sfl import Expression, parse, to_text
+from sfl import Expression, parse
 from sfl.ast import Name
 from sfl.errors import SFLArgumentError, UnknownSymbolError, did_you_mean
 from sfl.registry import Registry
 
 from . import generation
+from .analysis import PairNeed
+from .analysis import analyse as analyse_expression
 from .case import BUILTIN_SYMBOLS, Case, Definition, Located, Text
 from .domain import BOUNDARY_KINDS, Domain
 from .errors import CaseError
@@ -185,6 +187,7 @@ class Plan:
     integrate: "IntegratePlan | None" = None
     periodic_jump: bool = False   # some expression reads the wrap counter periodic_jump
     notes: tuple[str, ...] = ()
+    pair_needs: tuple[PairNeed, ...] = ()   # every pair-summing call of the loop's expressions
 
     def field(self, name: str) -> FieldPlan | None:
         """The field called ``name`` (or None)."""
@@ -237,24 +240,6 @@ class Setup:
 
 def _names(expr: Expression) -> set[str]:
     return expr.names()
-
-
-def _static_arg_names(expr: Expression, registry: Registry) -> set[str]:
-    out: set[str] = set()
-    for call in expr.calls():
-        spec = registry.function(call.func)
-        if spec is None:
-            continue
-        for i in spec.static_args:
-            if i < len(call.args):
-                out |= {n.id for n in call.args[i].walk() if isinstance(n, Name)}
-    return out
-
-
-def _calls(expr: Expression | None, registry: Registry):
-    if expr is None:
-        return []
-    return [(c, registry.function(c.func)) for c in expr.calls()]
 
 
 def _scalar(value: np.ndarray, at: Located, what: str) -> float:
@@ -410,28 +395,24 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
             hint = "declare it under variables or fields in the workspace"
         raise SFLArgumentError(msg, text, span[0], span[1], hint, where=where)
 
+    pair_needs: list[PairNeed] = []
+
     def analyse(expr, where) -> bool:
-        """Record what an expression reads and needs; True if it sums over neighbours."""
-        nbrs = False
-        read.update(_names(expr))
-        for call, spec in _calls(expr, registry):
-            if spec is None:
-                continue
-            flags["random"] |= spec.random
-            nbrs |= spec.needs_neighbours
-            if spec.kernel_arg is not None and spec.kernel_arg < len(call.args):
-                kernels.add(to_text(call.args[spec.kernel_arg]))
-            for i in spec.history_args:
-                arg = call.args[i] if i < len(call.args) else None
-                if isinstance(arg, Name):
-                    if arg.id in const_names:
-                        raise SFLArgumentError(
-                            f"{spec.name} reads the value of '{arg.id}' before its last "
-                            "assignment, but constants are never assigned", expr.text,
-                            arg.span[0], arg.span[1], where=where)
-                    history.add(arg.id)
-        flags["neighbours"] |= nbrs
-        return nbrs
+        """Record what an expression reads and needs; True if it sums over pairs."""
+        info = analyse_expression(expr, registry)
+        read.update(info.reads)
+        flags["random"] |= info.random
+        kernels.update(info.kernels)
+        for func, arg in info.history_nodes:
+            if arg.id in const_names:
+                raise SFLArgumentError(
+                    f"{func} reads the value of '{arg.id}' before its last "
+                    "assignment, but constants are never assigned", expr.text,
+                    arg.span[0], arg.span[1], where=where)
+            history.add(arg.id)
+        pair_needs.extend(info.pairs)
+        flags["neighbours"] |= info.needs_pairs
+        return info.needs_pairs
 
     def plan_equation(eq) -> EquationPlan:
         lhs, where = eq.equation.lhs, eq.at.describe()
@@ -452,8 +433,9 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
     random, needs_nbrs = flags["random"], flags["neighbours"]
     for o in case.outputs:
         for t in (o.data, o.time, o.condition):
-            read |= _names(t.expr)
-            random |= any(sp is not None and sp.random for _, sp in _calls(t.expr, registry))
+            info = analyse_expression(t.expr, registry)
+            read |= info.reads
+            random |= info.random
     run_text = case.parameters["run_simulation"]
     read |= _names(run_text.expr)
 
@@ -486,7 +468,7 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
         all_exprs += [e.equation.rhs for e in case.integrate.stage]
         all_exprs += [e.condition.expr for e in case.integrate.stage if e.condition]
     for expr in all_exprs:
-        roots |= _static_arg_names(expr, registry)
+        roots |= analyse_expression(expr, registry).static_names
     const_expr = {c.name: c.value for c in constants}
     static: set[str] = set()
     stack = [n for n in roots if n in const_expr]
@@ -603,7 +585,7 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
         output_format="binary" if pvals["output_format"] == 1 else "ascii",
         seed=_integer(pvals["seed"], p_at["seed"], "seed"), run_condition=run_condition,
         outputs=outputs, integrate=integrate, periodic_jump="periodic_jump" in read,
-        notes=tuple(notes))
+        notes=tuple(notes), pair_needs=tuple(pair_needs))
     setup = Setup(positions=positions, gid=gid, field_files=field_files, constant_values=values,
                   params=params, constant_exprs=const_expr,
                   variable_exprs={v.name: v.value for v in variables},

@@ -54,7 +54,9 @@ class Program:
         self.n = plan.n
         self.initial_values = initial_values or {}
         self.trace_count = 0
-        self.interactions = interactions_factory(self) if interactions_factory else None
+        self.interactions = None
+        if interactions_factory is not None:
+            self.interactions = interactions_factory(plan, setup, registry, self.initial_values)
         self._file_data = self._read_field_files()
         if self.interactions is not None:
             self.interactions.initial_list()  # on the host, before any tracing
@@ -235,8 +237,9 @@ class Program:
                            variables=dict(state.variables), history=dict(state.history),
                            constants=consts, builtins=self._builtins(state), alive=state.alive,
                            per_particle=True)
+        changing = set(self.carried) | {v.name for v in self.plan.variables}
         return self.interactions.frame_presets(
-            state, fields, lambda expr: evaluate_expression(expr, ctx))
+            state, fields, lambda expr: evaluate_expression(expr, ctx), changing)
 
     def equations(self, params, state: State, frozen=None, write_case=None,
                   constants=None, presets=None) -> State:

@@ -18,7 +18,8 @@ import numpy as np
 from sfl import SFLError, parse
 from sfl.errors import did_you_mean
 from sfl.evaluator import evaluate_expression
-from sfl.registry import Registry, default_registry
+from operators import default_registry
+from sfl.registry import Registry
 
 from .case import Case, Definition, Located, Text, load_case
 from .context import SceneContext
@@ -154,7 +155,7 @@ class Scene:
             plan, setup, initial_values, t0, _ = _hot_start(case, plan, setup)
         if interactions_factory is None and plan.needs_neighbours:
             from .interactions import Interactions
-            interactions_factory = Interactions
+            interactions_factory = Interactions.for_scene
         self.setup = setup
         self.program = Program(plan, setup, self.registry, initial_values, interactions_factory)
         self.plan = self.program.plan

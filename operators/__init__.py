@@ -1,10 +1,13 @@
 """The SFL vocabulary: every function, operator and built-in constant, in one registry.
 
-``REGISTRY`` is what :func:`sfl.registry.default_registry` returns. Each module adds its part
-through a ``register(registry)`` function; ``nauticle functions`` prints the result.
+``REGISTRY`` is the standard vocabulary: importing this package installs it as
+:func:`sfl.registry.default_registry` (the language layer imports nothing from here). Each
+module adds its part through a ``register(registry)`` function; ``nauticle functions`` prints
+the result. What an operator needs from the engine is declared with the requirement objects
+of :mod:`operators.requirements`.
 """
 
-from sfl.registry import Registry
+from sfl.registry import Registry, install_default
 
 from . import arithmetic, integrators, laws, logic, random, reductions, sph, tensor
 from .kernels import KERNELS
@@ -39,5 +42,12 @@ def build_registry() -> Registry:
 
 
 REGISTRY = build_registry()
+install_default(REGISTRY)
 
-__all__ = ["REGISTRY", "build_registry", "BOUNDARY_CODES"]
+
+def default_registry() -> Registry:
+    """The standard vocabulary (``REGISTRY``)."""
+    return REGISTRY
+
+
+__all__ = ["REGISTRY", "build_registry", "default_registry", "BOUNDARY_CODES"]

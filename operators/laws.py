@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from sfl.ast import to_text
 from sfl.errors import ArgumentProblem
 from sfl.registry import FunctionSpec, Registry
 
 from .pairs import finish, select_kernel, source
+from .requirements import Neighbours
 
 
 def kuramoto(ctx, call, args):
@@ -28,7 +28,7 @@ def kuramoto(ctx, call, args):
     if radius.tshape != ():
         raise ArgumentProblem("the radius must be a scalar", arg=1)
     kernel = select_kernel(src, kern, 2)
-    terms = src.kernel_terms(kernel, radius, to_text(call.args[1]), inclusive=True)
+    terms = src.kernel_terms(kernel, radius, call.args[1], inclusive=True)
     # sin(t_j - t_i) = sin t_j cos t_i - cos t_j sin t_i: N sines and cosines instead of N*K
     t = jnp.asarray(ctx.per_particle_data(theta), ctx.dtype)
     ws = src.weighted_sum(terms, jnp.sin(t))
@@ -42,4 +42,4 @@ def register(reg: Registry) -> None:
         "kuramoto", (3,), kuramoto,
         "spatially coupled Kuramoto sum_j sin(theta_j - theta_i) W(d_ij, radius), d_ij <= radius",
         "interaction", "kuramoto(theta, radius, kernel)", kind="special", static_args=(2,),
-        needs_neighbours=True, radius_arg=1, kernel_arg=2, radius_inclusive=True))
+        requires=(Neighbours(radius_arg=1, kernel_arg=2, inclusive=True),)))

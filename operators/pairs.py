@@ -7,9 +7,11 @@ An interaction operator sees the neighbourhood of a step through a :class:`PairS
   ``(N, K)`` (a real candidate, alive, and not the particle itself: ``dist > 1e-6``);
 * ``gather(values, parity)``: ``(N, *t) -> (N, K, *t)`` values at the neighbours, mirrored
   across symmetric walls;
-* ``kernel_terms(kernel, h, key, inclusive)``: the kernel quantities of one (kernel, radius)
-  pair, computed once per step (once per frame when particles do not move) and shared by
-  every operator that uses them; ``inclusive`` counts neighbours at exactly the radius;
+* ``kernel_terms(kernel, h, radius_node, inclusive)``: the kernel quantities of one (kernel,
+  radius) pair, computed once per step (once per frame when particles do not move) and
+  shared by every operator that uses them; ``radius_node`` is the radius argument's syntax
+  tree (it identifies the radius and tells which symbols it depends on); ``inclusive``
+  counts neighbours at exactly the radius;
 * ``weighted_sum(terms, values)``: ``sum_j W_ij values_j`` (a matrix product when most pairs
   are neighbours, a gather otherwise).
 
@@ -61,7 +63,8 @@ class PairSource(Protocol):
 
     def gather(self, values: jax.Array, parity: bool = False) -> jax.Array: ...
 
-    def kernel_terms(self, kernel, h: Val, key: str, inclusive: bool = False) -> KernelTerms: ...
+    def kernel_terms(self, kernel, h: Val, radius_node: Node,
+                     inclusive: bool = False) -> KernelTerms: ...
 
     def weighted_sum(self, terms: KernelTerms, values: jax.Array,
                      parity: bool = False) -> jax.Array: ...

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from sfl.ast import Name, to_text
+from sfl.ast import Name
 from sfl.errors import ArgumentProblem
 from sfl.evaluator import describe_shape
 from sfl.registry import FunctionSpec, Registry
 
 from .pairs import (finish, neighbour_sum, operand, pair, scalar_operand, select_kernel,
                     source)
+from .requirements import Neighbours
 
 FIVE = "A, m, rho, kernel, h"
 SIX = "B, A, m, rho, kernel, h"
@@ -38,7 +39,7 @@ class _Pairs:
         if h.tshape != ():
             raise ArgumentProblem("the radius h must be a scalar", arg=lead + 4)
         self.kernel = kernel
-        self.terms = src.kernel_terms(kernel, h, to_text(nodes[4]))
+        self.terms = src.kernel_terms(kernel, h, nodes[4])
         self.r_ji, self.dist, _ = src.geometry()
         self.A = operand(ctx, src, a, nodes[0], vector=vector)
         self.m = scalar_operand(ctx, src, m, nodes[1], "the mass m")
@@ -274,5 +275,5 @@ def register(reg: Registry) -> None:
         lead = n_args - 5
         reg.register(FunctionSpec(
             name, (n_args,), fn, doc, "sph", f"{name}({sig})", kind="special",
-            static_args=(lead + 3,), needs_neighbours=True, radius_arg=lead + 4,
-            kernel_arg=lead + 3))
+            static_args=(lead + 3,),
+            requires=(Neighbours(radius_arg=lead + 4, kernel_arg=lead + 3),)))

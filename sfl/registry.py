@@ -3,13 +3,18 @@
 :mod:`sfl` knows how to parse and evaluate a tree, but not what ``sin`` or ``sph_G11`` mean.
 Those live in the :mod:`operators` package, which fills a :class:`Registry` with one
 :class:`FunctionSpec` per function (its arity, its needs, its implementation) and with the
-hidden built-in constants (``pi``, kernel names, ...). The language never imports the
-engine; :func:`default_registry` loads the standard vocabulary lazily.
+hidden built-in constants (``pi``, kernel names, ...). The language imports neither the
+operators nor the engine: the :mod:`operators` package installs its registry as the default
+with :func:`install_default` when it is imported, and :func:`default_registry` returns it.
+
+What a function needs from the engine beyond its arguments (pairs of particles within a
+radius, all pairs, bonded pairs, ...) is said by *requirement objects* in
+:attr:`FunctionSpec.requires`. They are defined by the operators and read by the engine; the
+language carries them without looking inside.
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -37,11 +42,8 @@ class FunctionSpec:
     kind: str = "elementwise"
     static_args: tuple[int, ...] = ()     # must be known before the run (kernel, shape deciders)
     history_args: tuple[int, ...] = ()    # must be symbols; their previous level is read
-    needs_neighbours: bool = False        # evaluates over neighbour pairs
     random: bool = False                  # draws from the carried PRNG key
-    radius_arg: int | None = None         # the interaction radius argument (for the cell-size check)
-    kernel_arg: int | None = None         # the kernel selector argument
-    radius_inclusive: bool = False        # neighbours at exactly the radius count (d <= R)
+    requires: tuple[Any, ...] = ()        # requirement objects for the engine (see module doc)
 
     def arity_text(self) -> str:
         """Human-readable accepted argument counts, e.g. ``"2"`` or ``"1 or 2"``."""
@@ -89,6 +91,17 @@ class Registry:
         return set(self.functions) | set(self.constants) | set(self.unsupported)
 
 
+_DEFAULT: list[Registry] = []
+
+
+def install_default(registry: Registry) -> None:
+    """Make ``registry`` the vocabulary that :func:`default_registry` returns."""
+    _DEFAULT[:] = [registry]
+
+
 def default_registry() -> Registry:
-    """The standard vocabulary, provided by the :mod:`operators` package (imported lazily)."""
-    return importlib.import_module("operators").REGISTRY
+    """The installed standard vocabulary (``import operators`` installs it)."""
+    if not _DEFAULT:
+        raise LookupError("no SFL vocabulary is installed: 'import operators' (the standard "
+                          "one) or pass registry=... explicitly")
+    return _DEFAULT[0]

@@ -7,4 +7,6 @@ Rank promotion stays at JAX's default: jax-md relies on implicit broadcasting in
 
 import jax
 
+import operators  # noqa: F401  (installs the standard SFL vocabulary for sfl.evaluate)
+
 jax.config.update("jax_enable_x64", True)
