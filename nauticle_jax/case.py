@@ -120,6 +120,21 @@ class EquationDecl:
 
 
 @dataclass(frozen=True)
+class IterateDecl:
+    """An ``- iterate:`` entry of ``equations``: a group repeated until ``until`` holds.
+
+    The group runs at least once and at most ``max_iterations`` times per step; after each
+    pass ``until`` (one value for the whole scene) is evaluated.
+    """
+
+    name: str
+    max_iterations: int
+    until: Text
+    equations: tuple[EquationDecl, ...]
+    at: Located
+
+
+@dataclass(frozen=True)
 class RateDecl:
     """One entry of ``integrate.rates``: ``name: d(name)/dt``."""
 
@@ -198,7 +213,7 @@ class Case:
     domain: DomainDecl | None
     grids: tuple[GridDecl, ...]
     fields: tuple[FieldDecl, ...]
-    equations: tuple[EquationDecl, ...]
+    equations: tuple[EquationDecl | IterateDecl, ...]
     parameters: dict[str, Text] = field(hash=False)
     outputs: tuple[OutputDecl, ...] = ()
     initial_condition: InitialCondition | None = None
@@ -208,6 +223,13 @@ class Case:
     def folder(self) -> Path:
         """The folder relative paths in the scene are read from."""
         return self.file.parent if self.file else Path.cwd()
+
+    def all_equations(self) -> tuple[EquationDecl, ...]:
+        """Every equation of ``equations``, those inside ``iterate`` groups included."""
+        out: list[EquationDecl] = []
+        for e in self.equations:
+            out += list(e.equations) if isinstance(e, IterateDecl) else [e]
+        return tuple(out)
 
 
 class _Reader:
@@ -346,24 +368,77 @@ def _fields(reader: _Reader, node, path, reserved, taken) -> tuple[FieldDecl, ..
     return tuple(out)
 
 
-def _equations(reader: _Reader, node, path) -> tuple[EquationDecl, ...]:
-    out, names = [], {}
+ITERATE_KEYS = {"name": None, "max_iterations": None, "until": None, "equations": None}
+
+
+def _iterate_block(reader: _Reader, node, path: str) -> IterateDecl:
+    """``- iterate: {name, max_iterations, until, equations}``."""
+    m = reader.mapping(node, path, ITERATE_KEYS)
+    for k in ("name", "until", "equations"):
+        if m.get(k) is None:
+            raise reader.at(m, path).error(
+                f"an iterate block needs '{k}'",
+                hint="e.g. iterate: {name: depth, max_iterations: 50, until: "
+                     "\"lt(fmax(abs(h - h_prev)), 1e-10)\", equations: [...]}")
+    name = reader.scalar(m.get("name"), f"{path}.name").strip()
+    if not NAME_RE.match(name):
+        raise reader.at(m.get("name"), f"{path}.name").error(
+            f"'{name}' is not a valid name: use letters, digits and '_'")
+    limit = 100
+    if m.get("max_iterations") is not None:
+        text = reader.scalar(m.get("max_iterations"), f"{path}.max_iterations").strip()
+        try:
+            limit = int(text)
+        except ValueError:
+            limit = 0
+        if limit < 1:
+            raise reader.at(m.get("max_iterations"), f"{path}.max_iterations").error(
+                f"max_iterations must be a whole number >= 1, got '{text}'")
+    body = _equations(reader, m.get("equations"), f"{path}.equations", nested=True)
+    if not body:
+        raise reader.at(m, path).error("an iterate block needs at least one equation")
+    return IterateDecl(name, limit, reader.sfl(m.get("until"), f"{path}.until"), body,
+                       reader.at(m, f"{path} '{name}'"))
+
+
+def _equations(reader: _Reader, node, path,
+               nested: bool = False) -> tuple[EquationDecl | IterateDecl, ...]:
+    out: list[EquationDecl | IterateDecl] = []
+    names: dict[str, int] = {}
+
+    def claim(name, i, item, sub):
+        if name in names:
+            raise reader.at(item, sub).error(
+                f"equation name '{name}' is used twice (also at {path}[{names[name]}])",
+                hint="equation names must be unique")
+        names[name] = i
+
     for i, item in enumerate(reader.sequence(node, path)):
         sub = f"{path}[{i}]"
         if not isinstance(item, YMap):
             raise reader.at(item, sub).error("each equation is 'name: lhs = rhs' with an optional "
                                              "'condition'")
         keys = [k for k in item.keys() if k != "condition"]
+        if keys == ["iterate"] and isinstance(item.get("iterate"), YMap):
+            if nested:
+                raise reader.at(item, sub).error(
+                    "an iterate block cannot stand inside another iterate block or an "
+                    "integrate stage")
+            if item.get("condition") is not None:
+                raise reader.at(item, sub).error(
+                    "an iterate block takes no 'condition'; put conditions on its equations")
+            block = _iterate_block(reader, item.get("iterate"), f"{sub}.iterate")
+            for j, eq in enumerate(block.equations):
+                claim(eq.name, i, item, f"{sub}.iterate.equations[{j}]")
+            claim(block.name, i, item, sub)
+            out.append(block)
+            continue
         if len(keys) != 1:
             raise reader.at(item, sub).error(
                 f"each equation entry needs exactly one 'name: lhs = rhs' pair (and optionally "
                 f"'condition'); found {keys or 'none'}")
         name = keys[0]
-        if name in names:
-            raise reader.at(item, sub).error(
-                f"equation name '{name}' is used twice (also at {path}[{names[name]}])",
-                hint="equation names must be unique")
-        names[name] = i
+        claim(name, i, item, sub)
         at = reader.at(item, f"{sub} '{name}'")
         text = reader.scalar(item.get(name), f"{sub}.{name}")
         try:
@@ -391,7 +466,7 @@ def _integrate(reader: _Reader, node, path, equation_names: set[str]) -> Integra
         if not NAME_RE.match(time):
             raise reader.at(m.get("time"), f"{path}.time").error(
                 f"'time' names the variable that holds the time, got '{time}'")
-    stage = _equations(reader, m.get("stage"), f"{path}.stage")
+    stage = _equations(reader, m.get("stage"), f"{path}.stage", nested=True)
     for eq in stage:
         if eq.name in equation_names:
             raise eq.at.error(f"equation name '{eq.name}' is also used in simulation.case."
@@ -563,7 +638,9 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
     integrate = None
     if case.get("integrate") is not None:
         integrate = _integrate(reader, case.get("integrate"), "simulation.case.integrate",
-                               {e.name for e in equations})
+                               {e.name for e in equations} |
+                               {eq.name for block in equations if isinstance(block, IterateDecl)
+                                for eq in block.equations})
     pkeys = {k: None for k in PARAMETER_DEFAULTS}
     params: dict[str, Text] = {}
     pnode = sim.get("parameter_space")

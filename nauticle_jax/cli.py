@@ -65,6 +65,13 @@ class _Progress:
         if info.left and self.bar is not None:
             self.bar.console.print(f"t = {info.time:.6g}: {info.left} particle(s) left through a "
                                    f"cutoff boundary ({info.alive} alive)")
+        for block, steps in info.unconverged.items():
+            line = (f"t = {info.time:.6g}: iterate block '{block}' reached max_iterations "
+                    f"without meeting its condition in {steps} of this frame's {info.steps} steps")
+            if self.bar is not None:
+                self.bar.console.print(f"[yellow]warning:[/yellow] {line}")
+            if self.log is not None:
+                self.log.write(f"warning: {line}\n")
         if self.log is not None:
             self.log.write(f"frame {info.index:6d}  t = {info.time:.9g}  steps {info.steps:8d}  "
                            f"total {info.total_steps:10d}  {rate:12.1f} steps/s  "
@@ -96,6 +103,9 @@ def cmd_run(args) -> int:
     rate = result.steps / result.seconds if result.seconds > 0 else float("nan")
     print(f"done: {result.frames} frames, {result.steps} steps in {seconds:.2f} s "
           f"({rate:,.0f} steps/s, {rate * n:,.0f} particle-steps/s); output in {out}")
+    for block, steps in result.unconverged.items():
+        print(f"warning: iterate block '{block}' did not converge in {steps} of the run's steps "
+              "(it stopped at max_iterations)")
     return 0
 
 

@@ -73,10 +73,23 @@ def describe_plan(scene) -> str:
         lines.append(f"  series '{o.file}': time {o.time}, data {o.data}, when {o.condition}")
     lines.append("  equations (every step" + (", after the integration" if plan.integrate else "")
                  + "):")
-    for i, e in enumerate(plan.equations):
-        cond = f"   [if {e.condition}]" if e.condition is not None else ""
-        tag = "   [neighbours]" if e.needs_neighbours else ""
-        lines.append(f"    {i + 1:2d}. {e.name}: {e.lhs} = {e.rhs}{cond}{tag}")
+    from .plan import IntegratePlan, IteratePlan
+
+    i = 0
+    for block in plan.schedule:
+        if isinstance(block, IntegratePlan):
+            continue
+        body, indent = (block.body, "      ") if isinstance(block, IteratePlan) else \
+            ((block,), "    ")
+        if isinstance(block, IteratePlan):
+            lines.append(f"    iterate {block.name}: repeat until {block.until} (at most "
+                         f"{block.max_iterations} passes; a lax.while_loop, a masked scan "
+                         "when differentiated)")
+        for e in body:
+            i += 1
+            cond = f"   [if {e.condition}]" if e.condition is not None else ""
+            tag = "   [neighbours]" if e.needs_neighbours else ""
+            lines.append(f"{indent}{i:2d}. {e.name}: {e.lhs} = {e.rhs}{cond}{tag}")
     for note in plan.notes:
         lines.append(f"  note: {note}")
     return "\n".join(lines)

@@ -129,6 +129,15 @@ class PairContext:
         """The cached geometry and kernel terms (to reuse in every step of a frame)."""
         return self._geometry, dict(self._kernels)
 
+    def snapshot(self):
+        """What this context caches, to restore after tracing a loop body (iterate blocks)."""
+        return self.nl, self.r, self.alive, self.moved, self._geometry, dict(self._kernels)
+
+    def restore(self, snap) -> None:
+        """Go back to a :meth:`snapshot` (values traced inside a loop body must not leak)."""
+        self.nl, self.r, self.alive, self.moved, self._geometry, kernels = snap
+        self._kernels = dict(kernels)
+
     # --- engine hooks -------------------------------------------------------------------------
     def assigned(self, name: str, fields, alive) -> None:
         """An equation assigned ``name``: drop what depended on it."""

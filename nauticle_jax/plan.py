@@ -30,7 +30,7 @@ from sfl.registry import Registry
 from . import generation
 from .analysis import PairNeed
 from .analysis import analyse as analyse_expression
-from .case import BUILTIN_SYMBOLS, Case, Definition, Located, Text
+from .case import BUILTIN_SYMBOLS, Case, Definition, IterateDecl, Located, Text
 from .domain import BOUNDARY_KINDS, Domain
 from .errors import CaseError
 from .hostcontext import HostContext, unit_vectors
@@ -72,6 +72,20 @@ class EquationPlan:
     rhs: Expression
     condition: Expression | None
     where: str                  # location for error messages
+    needs_neighbours: bool
+
+
+@dataclass(frozen=True)
+class IteratePlan:
+    """An iterate block: ``body`` repeated (at least once, at most ``max_iterations`` times
+    per step) until ``until`` holds; ``writes`` are the symbols the body assigns."""
+
+    name: str
+    max_iterations: int
+    until: Expression
+    body: tuple[EquationPlan, ...]
+    writes: tuple[str, ...]
+    where: str
     needs_neighbours: bool
 
 
@@ -142,6 +156,28 @@ def _plan_integrate(decl, plan_equation, analyse, check_target, written, var_nam
                          TABLEAUS[decl.scheme])
 
 
+def _plan_iterate(decl: IterateDecl, plan_equation, analyse, registry: Registry) -> IteratePlan:
+    """Validate an iterate block and plan its equations and its stopping condition."""
+    body = []
+    for eq in decl.equations:
+        ep = plan_equation(eq)
+        if ep.lhs in ("r", "dt"):
+            what = "move the particles (assign r)" if ep.lhs == "r" else "assign dt"
+            raise eq.at.error(f"an equation inside an iterate block cannot {what}: the "
+                              "iteration solves for values within one step",
+                              hint="move this equation out of the iterate block")
+        for expr in (ep.rhs, ep.condition):
+            if expr is not None and analyse_expression(expr, registry).random:
+                raise eq.at.error("an iterate block cannot draw random numbers (each pass "
+                                  "would draw the same ones)",
+                                  hint="draw them in an equation before the block")
+        body.append(ep)
+    nbrs = analyse(decl.until.expr, decl.until.at.describe())
+    writes = tuple(dict.fromkeys(e.lhs for e in body))
+    return IteratePlan(decl.name, decl.max_iterations, decl.until.expr, tuple(body), writes,
+                       decl.until.at.describe(), nbrs or any(e.needs_neighbours for e in body))
+
+
 @dataclass(frozen=True)
 class OutputPlan:
     """One ``output:`` text series."""
@@ -185,9 +221,17 @@ class Plan:
     run_condition: Expression | None
     outputs: tuple[OutputPlan, ...]
     integrate: "IntegratePlan | None" = None
+    # The step as blocks, in order: the integrate block (if any), then one EquationPlan per
+    # equation (an assign block) or an IteratePlan per iterate group.
+    schedule: tuple = ()
     periodic_jump: bool = False   # some expression reads the wrap counter periodic_jump
     notes: tuple[str, ...] = ()
     pair_needs: tuple[PairNeed, ...] = ()   # every pair-summing call of the loop's expressions
+
+    @property
+    def iterations(self) -> tuple[IteratePlan, ...]:
+        """The iterate blocks of the schedule."""
+        return tuple(b for b in self.schedule if isinstance(b, IteratePlan))
 
     def field(self, name: str) -> FieldPlan | None:
         """The field called ``name`` (or None)."""
@@ -204,6 +248,8 @@ class Plan:
             yield e.name, e.rhs, e.where
             if e.condition is not None:
                 yield e.name, e.condition, e.where
+        for block in self.iterations:
+            yield block.name, block.until, block.where
         if self.integrate:
             for r in self.integrate.rates:
                 yield f"d{r.name}/dt", r.rate, r.where
@@ -211,6 +257,7 @@ class Plan:
     def neighbour_users(self) -> list[str]:
         """Names of the equations and rates that sum over neighbours."""
         out = [e.name for e in self.equations if e.needs_neighbours]
+        out += [b.name for b in self.iterations if b.needs_neighbours]
         if self.integrate:
             out = [e.name for e in self.integrate.stage if e.needs_neighbours] + \
                 [f"d{r.name}/dt" for r in self.integrate.rates if r.needs_neighbours] + out
@@ -425,11 +472,21 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
                             condition=eq.condition.expr if eq.condition else None, where=where,
                             needs_neighbours=nbrs)
 
-    eq_plans = [plan_equation(eq) for eq in case.equations]
+    schedule: list = []
+    eq_plans: list[EquationPlan] = []
+    for decl in case.equations:
+        if isinstance(decl, IterateDecl):
+            block = _plan_iterate(decl, plan_equation, analyse, registry)
+            eq_plans += list(block.body)
+            schedule.append(block)
+        else:
+            schedule.append(plan_equation(decl))
+            eq_plans.append(schedule[-1])
     integrate = None
     if case.integrate is not None:
         integrate = _plan_integrate(case.integrate, plan_equation, analyse, check_target,
                                     written, var_names)
+        schedule.insert(0, integrate)
     random, needs_nbrs = flags["random"], flags["neighbours"]
     for o in case.outputs:
         for t in (o.data, o.time, o.condition):
@@ -458,8 +515,9 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
     dt_def = next(v for v in variables if v.name == "dt")
     if dt_mode == "fixed":
         roots |= _names(dt_def.value.expr)
-    all_exprs = [e.equation.rhs for e in case.equations]
-    all_exprs += [e.condition.expr for e in case.equations if e.condition]
+    all_exprs = [e.equation.rhs for e in case.all_equations()]
+    all_exprs += [e.condition.expr for e in case.all_equations() if e.condition]
+    all_exprs += [b.until.expr for b in case.equations if isinstance(b, IterateDecl)]
     all_exprs += [f.value.expr for f in case.fields] + [v.value.expr for v in variables]
     all_exprs += [c.value.expr for c in constants]
     all_exprs += [t.expr for o in case.outputs for t in (o.data, o.time, o.condition)]
@@ -584,7 +642,7 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
                                   "file_name_digits", 1),
         output_format="binary" if pvals["output_format"] == 1 else "ascii",
         seed=_integer(pvals["seed"], p_at["seed"], "seed"), run_condition=run_condition,
-        outputs=outputs, integrate=integrate, periodic_jump="periodic_jump" in read,
+        outputs=outputs, integrate=integrate, schedule=tuple(schedule), periodic_jump="periodic_jump" in read,
         notes=tuple(notes), pair_needs=tuple(pair_needs))
     setup = Setup(positions=positions, gid=gid, field_files=field_files, constant_values=values,
                   params=params, constant_exprs=const_expr,

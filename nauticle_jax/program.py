@@ -25,13 +25,18 @@ from sfl.registry import Registry
 from . import generation
 from .context import SceneContext, builtin_symbols
 from .errors import CaseError
-from .plan import Plan, Setup, with_shapes
+from .plan import IntegratePlan, IteratePlan, Plan, Setup, with_shapes
 from .state import State
 
 
 def position_tshape(dim: int) -> tuple[int, ...]:
     """Shape of one position: a d-vector, or a scalar in 1-D (d x 1 tensors collapse)."""
     return () if dim == 1 else (dim,)
+
+
+def unconverged_key(block: str) -> str:
+    """The counter of steps in which iterate block ``block`` did not converge."""
+    return f"unconverged:{block}"
 
 
 def _first(x):
@@ -194,11 +199,13 @@ class Program:
         if (self.plan.domain is not None and "cutoff" in self.plan.domain.boundary
                 and self.plan.r_assigned):  # particles can leave only if they move
             alive = jnp.ones((self.n,), bool)
+        counters = {unconverged_key(b.name): jnp.zeros((), jnp.int32)
+                    for b in self.plan.iterations}
         state = State(fields=carried, variables=variables, history=history,
                       time=jnp.zeros((), self.dtype), step=jnp.zeros((), jnp.int32),
                       substeps=jnp.zeros((), jnp.int32),
                       key=jax.random.fold_in(key, 2) if self.plan.random else None,
-                      alive=alive)
+                      alive=alive, counters=counters)
         if neighbours is not None:
             return state.replace(neighbours=neighbours)
         if self.interactions is not None:
@@ -242,11 +249,14 @@ class Program:
             state, fields, lambda expr: evaluate_expression(expr, ctx), changing)
 
     def equations(self, params, state: State, frozen=None, write_case=None,
-                  constants=None, presets=None) -> State:
-        """One step's equations: the ``integrate`` block (if any), then ``equations`` in order.
+                  constants=None, presets=None, differentiable: bool = False) -> State:
+        """One step's blocks in the Plan's order: the ``integrate`` block (if any), then each
+        equation and iterate block of ``equations``.
 
         Equations are Jacobi within (the right-hand side sees the values before the
         assignment) and Gauss-Seidel across (later equations see earlier results).
+        ``differentiable`` runs iterate blocks as a fixed-length masked scan (reverse mode
+        goes through it) instead of a while loop.
         """
         self.trace_count += 1
         plan = self.plan
@@ -262,18 +272,23 @@ class Program:
                            key=step_key, alive=state.alive,
                            symmetric={f.name: f.symmetric for f in plan.fields})
         ctx.state, ctx.write_case = state, write_case
+        ctx.counters = dict(state.counters)
         if self.interactions is not None:
             ctx.interactions = self.interactions.begin(state, fields, presets)
-        if plan.integrate is not None:
-            self._integrate(ctx, plan.integrate)
-        self._solve(ctx, plan.equations)
+        for block in plan.schedule:
+            if isinstance(block, IntegratePlan):
+                self._integrate(ctx, block)
+            elif isinstance(block, IteratePlan):
+                self._iterate(ctx, block, differentiable)
+            else:
+                self._solve(ctx, (block,))
         nbrs = state.neighbours
         if self.interactions is not None:
             nbrs = self.interactions.finish(ctx.interactions)
         return state.replace(fields={k: fields[k] for k in state.fields},
                              variables=ctx.variables, history=ctx.history,
                              key=key if key is not None else state.key, alive=ctx.alive(),
-                             neighbours=nbrs)
+                             neighbours=nbrs, counters=ctx.counters)
 
     def _value(self, ctx, name: str, target: str, expr, where: str):
         """Evaluate ``expr`` as the new value of ``name``: shape-checked, particle-broadcast."""
@@ -346,6 +361,81 @@ class Program:
             mask = self._condition(ctx, eq) if eq.condition is not None else None
             self._assign(ctx, eq.lhs, eq.target, new, mask)
 
+    def _iterate(self, ctx, block: IteratePlan, differentiable: bool) -> None:
+        """Repeat ``block.body`` until ``block.until`` holds or ``max_iterations`` passes ran.
+
+        Forward runs use ``lax.while_loop``; ``differentiable`` uses a ``lax.scan`` of
+        ``max_iterations`` passes whose updates are masked once the condition held (the
+        same values, and reverse mode goes through it). A step whose condition never held
+        adds one to the counter ``unconverged:NAME``.
+        """
+        f_names = [n for n in block.writes if n in ctx.fields]
+        v_names = [n for n in block.writes if n in ctx.variables]
+        h_names = [n for n in block.writes if n in ctx.history]
+        pc = ctx.interactions
+        cached = None if pc is None else pc.snapshot()
+
+        def save():
+            return ({n: ctx.fields[n] for n in f_names}, {n: ctx.variables[n] for n in v_names},
+                    {n: ctx.history[n] for n in h_names})
+
+        def load(values):
+            f, v, h = values
+            ctx.fields.update(f)
+            ctx.variables.update(v)
+            ctx.history.update(h)
+            if pc is not None:
+                pc.restore(cached)
+                for name in block.writes:  # cached pair terms of the old values are stale
+                    pc.assigned(name, ctx.fields, ctx.alive())
+
+        def one_pass(values):
+            load(values)
+            self._solve(ctx, block.body)
+            return save(), self._until(ctx, block)
+
+        start = save()
+        false = jnp.zeros((), bool)
+        if differentiable:
+            def body(carry, _):
+                values, count, done = carry
+                new, ok = one_pass(values)
+                values = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), values, new)
+                return (values, count + (~done).astype(jnp.int32), done | ok), None
+
+            (values, count, done), _ = jax.lax.scan(
+                body, (start, jnp.zeros((), jnp.int32), false), None,
+                length=block.max_iterations)
+        else:
+            def cond(carry):
+                _, count, done = carry
+                return (~done) & (count < block.max_iterations)
+
+            def body(carry):
+                values, count, _ = carry
+                new, ok = one_pass(values)
+                return new, count + 1, ok
+
+            values, count, done = jax.lax.while_loop(
+                cond, body, (start, jnp.zeros((), jnp.int32), false))
+        load(values)
+        key = unconverged_key(block.name)
+        ctx.counters[key] = ctx.counters[key] + (~done).astype(jnp.int32)
+
+    def _until(self, ctx, block: IteratePlan):
+        """The stopping condition of an iterate block: one bool for the whole scene."""
+        ctx.per_particle = False
+        val = evaluate_expression(block.until, ctx, where=block.where)
+        expr = block.until
+        if val.tshape != () or val.per_particle:
+            what = "a value per particle" if val.per_particle else describe_shape(val.tshape)
+            raise SFLShapeError(
+                f"the 'until' condition of an iterate block must be one value (true or false) "
+                f"for the whole scene, but this gives {what}", expr.text, expr.root.span[0],
+                expr.root.span[1], where=block.where, hint="reduce it over the particles, e.g. "
+                "lt(fmax(abs(h - h_prev)), 1e-10)")
+        return jnp.asarray(val.data).reshape(-1)[0] != 0
+
     def _integrate(self, ctx, block) -> None:
         """Advance the ``integrate`` block's targets by one explicit Runge-Kutta step.
 
@@ -392,7 +482,7 @@ class Program:
         return r2, (alive2 if alive is not None else None), jumps
 
     def step(self, params, state: State, dt=None, write_case=None, frozen=None,
-             constants=None, presets=None) -> State:
+             constants=None, presets=None, differentiable: bool = False) -> State:
         """One time step of length ``dt`` (default: the state's ``dt``).
 
         ``dt`` overrides the step length for this step only (the run loop shortens the last
@@ -404,7 +494,7 @@ class Program:
         wc = jnp.zeros((), self.dtype) if write_case is None else write_case
         state = state.replace(variables={**state.variables, "dt": dt_use})
         new = self.equations(params, state, frozen=frozen, write_case=wc, constants=constants,
-                             presets=presets)
+                             presets=presets, differentiable=differentiable)
         dt_after = new.variables["dt"]
         if self.plan.dt_mode == "fixed":
             dt_after = dt_cur

@@ -120,7 +120,7 @@ class Rollout:
 
         def one_step(s, _):
             return prog.step(params, s, dt, None, frozen=frozen, constants=consts,
-                             presets=presets), None
+                             presets=presets, differentiable=True), None
 
         if self.checkpoint == "step":
             one_step = jax.checkpoint(one_step)

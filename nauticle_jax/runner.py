@@ -40,6 +40,8 @@ class FrameInfo:
     state: Any = None           # the state at the end of the frame (on the device)
     left: int = 0               # particles that left through cutoff boundaries in this frame
     alive: int | None = None    # live particles after the frame (None: no cutoff boundary)
+    unconverged: dict[str, int] = field(default_factory=dict)  # iterate block -> steps of
+    #                             this frame in which it reached max_iterations unconverged
 
 
 @dataclass
@@ -53,10 +55,17 @@ class RunResult:
     out_dir: Path | None
     times: list[float] = field(default_factory=list)
     series: list[list[np.ndarray]] = field(default_factory=list)
+    unconverged: dict[str, int] = field(default_factory=dict)  # iterate block -> steps, whole run
 
 
 def _host(tree):
     return jax.tree_util.tree_map(np.asarray, jax.device_get(tree))
+
+
+def unconverged_counts(state: State) -> dict[str, int]:
+    """Iterate block -> steps since the run started in which it did not converge."""
+    prefix = "unconverged:"
+    return {k[len(prefix):]: int(v) for k, v in state.counters.items() if k.startswith(prefix)}
 
 
 def first_bad(state: State) -> tuple[str, int | None] | None:
@@ -133,6 +142,7 @@ class Runner:
                    "substeps": np.asarray(st.substeps), "fields": st.fields,
                    "variables": st.variables, "history": st.history,
                    "key": key_to_array(state.key), "alive": st.alive,
+                   "counters": st.counters,
                    "params": {k: np.asarray(v) for k, v in _host(self.params).items()}}
         self.store.save_checkpoint(payload)
 
@@ -190,7 +200,9 @@ class Runner:
             time=jnp.asarray(payload["time"], dtype), step=jnp.asarray(payload["step"], jnp.int32),
             substeps=jnp.asarray(payload["substeps"], jnp.int32),
             key=key_from_array(payload.get("key")) if template.key is not None else None,
-            alive=(jnp.asarray(payload["alive"], bool) if template.alive is not None else None))
+            alive=(jnp.asarray(payload["alive"], bool) if template.alive is not None else None),
+            counters={k: jnp.asarray(payload.get("counters", {}).get(k, 0), jnp.int32)
+                      for k in template.counters})
         if self.program.interactions is not None:
             state = self.program.interactions.attach(
                 state, self.program.all_fields(self.params, state))
@@ -275,6 +287,9 @@ class Runner:
                     res = runner.run_frame(self.params, state, t, t_end)
                 if not res.finite:
                     self._diverged(state, t, t_end, res)
+                before = unconverged_counts(state)
+                unconverged = {k: v - before[k] for k, v in unconverged_counts(res.state).items()
+                               if v > before[k]}
                 left, alive = 0, None
                 if res.state.alive is not None:
                     alive = int(np.sum(np.asarray(res.state.alive)))
@@ -294,7 +309,8 @@ class Runner:
                 if self.progress is not None:
                     now = wallclock.perf_counter()
                     self.progress(FrameInfo(index, t, plan.simulated_time, res.steps, total_steps,
-                                            now - tick, now - started, state, left, alive))
+                                            now - tick, now - started, state, left, alive,
+                                            unconverged))
                 if plan.run_condition is not None and not self.scene.evaluate_global(
                         plan.run_condition, state, self.params):
                     break
@@ -302,6 +318,7 @@ class Runner:
             if self.store is not None:
                 self.store.close()
         result.state, result.steps = state, total_steps
+        result.unconverged = {k: v for k, v in unconverged_counts(state).items() if v}
         result.seconds = wallclock.perf_counter() - started
         return result
 

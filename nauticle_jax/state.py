@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import jax
@@ -19,7 +19,9 @@ class State:
     ``step``: steps taken since the start (``all_steps``); ``substeps``: steps since the last
     output; ``key``: PRNG key (only if the scene draws random numbers); ``alive``: ``(N,)``
     bool (only with cutoff boundaries); ``neighbours``: the neighbour list (only if an
-    equation needs one).
+    equation needs one); ``counters``: int32 diagnostics counted since the start of the run,
+    e.g. ``unconverged:NAME``, the steps in which iterate block NAME reached its
+    ``max_iterations`` without meeting its condition.
     """
 
     fields: dict[str, jax.Array]
@@ -31,6 +33,7 @@ class State:
     key: jax.Array | None = None
     alive: jax.Array | None = None
     neighbours: Any = None
+    counters: dict[str, jax.Array] = field(default_factory=dict)
 
     def replace(self, **changes) -> "State":
         """A copy with some entries changed."""
@@ -52,5 +55,5 @@ class State:
 jax.tree_util.register_dataclass(
     State,
     data_fields=["fields", "variables", "history", "time", "step", "substeps", "key", "alive",
-                 "neighbours"],
+                 "neighbours", "counters"],
     meta_fields=[])
