@@ -28,7 +28,8 @@ import numpy as np
 
 from . import xla
 from .errors import CaseError, GradientError
-from .rollout import Rollout, first_nonfinite_gradient, fixed_dt_form, interpolate
+from .rollout import (Rollout, first_nonfinite_gradient, fixed_dt_form, interpolate,
+                      overflow_as_capacity_error)
 from .sweep import _scene_with_leaves
 
 
@@ -243,11 +244,12 @@ def fit(scene, initial: dict[str, float | None], target: Target, observable: str
     calm = 0
     previous = None
     for it in range(steps + 1):
-        if optimizer == "lbfgs":
-            value, grads = value_and_grad(theta, state=opt_state)
-        else:
-            value, grads = value_and_grad(theta)
-        value = float(value)
+        with overflow_as_capacity_error():  # an incomplete neighbour list stops the fit
+            if optimizer == "lbfgs":
+                value, grads = value_and_grad(theta, state=opt_state)
+            else:
+                value, grads = value_and_grad(theta)
+            value = float(value)
         grad_norm = float(jnp.sqrt(sum(jnp.sum(g * g) for g in grads.values())))
         now = to_params(theta)
         current = {n: float(np.asarray(now[n])) for n in names}

@@ -19,10 +19,19 @@ and the gradient was also about 3.5x faster (less memory traffic). The forward p
 same in every mode.
 ``window=W`` stops gradients at the state every ``W`` records (truncated backpropagation),
 which keeps gradients of long chaotic rollouts bounded.
+
+A rollout cannot grow its neighbour list (shapes are fixed inside ``jax.grad``), so it
+checks the list's overflow flag at the end of every evaluation: if the list ran out of
+room, no value or gradient is returned but a :class:`~nauticle_jax.errors.CapacityError`
+is raised (inside a user's ``jax.jit`` it arrives as a ``JaxRuntimeError`` carrying the
+same message). ``neighbour_capacity=K`` allocates K neighbours per particle.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import re
 from dataclasses import replace
 from typing import Any
 
@@ -33,7 +42,19 @@ import numpy as np
 from sfl import Expression, parse
 
 from . import xla
-from .errors import GradientError
+from .errors import CapacityError, GradientError
+
+OVERFLOW_MESSAGE = "the neighbour list of the rollout overflowed"
+
+
+def raise_on_overflow(flag, capacity: int) -> None:
+    """Host side of the rollout's overflow check (see the module docstring)."""
+    if bool(flag):
+        raise CapacityError(
+            f"{OVERFLOW_MESSAGE} ({capacity} neighbours per particle): particles came closer "
+            "than the list allows, so its values and gradients would use an incomplete list "
+            "and none is returned. Give more room with Rollout(..., neighbour_capacity=K), "
+            f"e.g. K = {2 * capacity}, or a larger domain.skin")
 
 
 def fixed_dt_form(scene, dt: float):
@@ -57,6 +78,18 @@ def _float_leaves_stop(state):
                                                              jnp.floating) else x, state)
 
 
+@contextlib.contextmanager
+def overflow_as_capacity_error():
+    """Turn the overflow check's error from inside compiled code back into a CapacityError."""
+    try:
+        yield
+    except jax.errors.JaxRuntimeError as err:
+        found = re.search(f"{OVERFLOW_MESSAGE}[^\n]*", str(err))
+        if found is None:
+            raise
+        raise CapacityError(found.group(0)) from None
+
+
 class Rollout:
     """A pure function ``params -> {observable: (records, *shape)}`` of a scene (see module doc).
 
@@ -68,7 +101,7 @@ class Rollout:
     def __init__(self, scene, *, steps: int | None = None, t_end: float | None = None,
                  observables: list[str] | dict[str, str] | None = None, every: int = 1,
                  checkpoint: str | None = "step", window: int | None = None,
-                 dt: float | None = None):
+                 dt: float | None = None, neighbour_capacity: int | None = None):
         if scene.plan.dt_mode == "variable":
             if dt is None:
                 who = ", ".join(e.name for e in scene.plan.equations if e.lhs == "dt")
@@ -99,11 +132,22 @@ class Rollout:
             observables = {o: o for o in observables}
         self.observables: dict[str, Expression] = {k: parse(v) for k, v in observables.items()}
         self.times = self.dt * self.every * np.arange(1, self.records + 1)
+        self.neighbours = scene.state.neighbours
+        if neighbour_capacity is not None and self.neighbours is not None:
+            from . import neighbours as nb
+
+            inter = scene.program.interactions
+            fields = scene.program.all_fields(scene.params, scene.state)
+            r = jnp.asarray(fields["r"]).reshape(len(fields["r"]), -1)
+            nl = self.neighbours
+            self.neighbours = nb.allocate_sized(inter.spec, r, scene.state.alive,
+                                                int(neighbour_capacity), nl.ghost_capacity,
+                                                nl.cell_capacity)
         self._fn = xla.jit(self._run)
 
     def initial_state(self, params):
         """The initial state for ``params`` (the neighbour list of the scene's positions)."""
-        return self.scene.program.init(params, neighbours=self.scene.state.neighbours)
+        return self.scene.program.init(params, neighbours=self.neighbours)
 
     def observe(self, params, state) -> dict[str, jax.Array]:
         """Every observable on one state."""
@@ -145,15 +189,22 @@ class Rollout:
                 ys = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), ys, tail)
         else:
             state, ys = jax.lax.scan(block, state, None, length=self.records)
+        if state.neighbours is not None:  # every evaluation checks the list (module doc)
+            check = functools.partial(raise_on_overflow, capacity=state.neighbours.capacity)
+            jax.debug.callback(check, state.neighbours.did_overflow)
         return ys, state
+
+    def _evaluate(self, params):
+        with overflow_as_capacity_error():
+            return self._fn(params)
 
     def __call__(self, params) -> dict[str, jax.Array]:
         """The observables at ``self.times``: ``{name: (records, *shape)}``."""
-        return self._fn(params)[0]
+        return self._evaluate(params)[0]
 
     def final_state(self, params):
         """The state after the last step."""
-        return self._fn(params)[1]
+        return self._evaluate(params)[1]
 
     def memory(self, loss) -> dict[str, int]:
         """Compiled memory of ``jax.grad(loss)`` (bytes), from XLA's memory analysis."""

@@ -146,3 +146,17 @@ def test_checkpointing_reduces_gradient_memory(tgv):
     g1 = nj.jit(jax.grad(loss_of(plain)))(tgv.params)["nu"]
     g2 = nj.jit(jax.grad(loss_of(stepwise)))(tgv.params)["nu"]
     assert float(g1) == pytest.approx(float(g2), rel=1e-12)
+
+
+def test_a_rollout_whose_neighbour_list_overflows_raises_instead_of_returning_a_gradient(tgv):
+    # 4 neighbours per particle where the scene has ~28: the list is incomplete from the start
+    roll = Rollout(tgv, steps=5, observables={"E": ENERGY}, dt=5e-4, neighbour_capacity=4)
+    assert roll.neighbours.capacity == 4
+    with pytest.raises(nj.CapacityError, match="neighbour list of the rollout overflowed"):
+        roll(tgv.params)
+    with pytest.raises(nj.CapacityError, match="Rollout\\(..., neighbour_capacity=K\\)"):
+        jax.grad(lambda p: roll(p)["E"][-1])(tgv.params)
+    # with the scene's own list the same rollout gives a finite gradient
+    ok = Rollout(tgv, steps=5, observables={"E": ENERGY}, dt=5e-4)
+    grad = jax.grad(lambda p: ok(p)["E"][-1])(tgv.params)
+    assert np.isfinite(float(grad["nu"]))
