@@ -1,4 +1,10 @@
-"""jax-md's ``partition`` module, imported without running jax-md's package ``__init__``.
+"""The engine's only contact with jax-md: a small private API over ``jax_md.partition``.
+
+Everything :mod:`nauticle_jax.neighbours` needs from jax-md goes through the functions here,
+so the rest of the engine depends neither on jax-md's private helpers nor on the field order
+of its ``NeighborList``. Supported: jax-md :data:`SUPPORTED` (verified against 0.2.29, the
+first release whose update with ``dr_threshold = 0`` always rebuilds and whose cell hash wraps
+indices into the grid; the structures are checked at import, see :func:`_check`).
 
 ``import jax_md`` imports every jax-md subsystem (rigid bodies, neural networks, energies),
 which takes about 7 s on this machine; the engine needs only ``partition`` and ``space``
@@ -9,9 +15,48 @@ later ``import jax_md`` by user code runs the real ``__init__`` and reuses these
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
+import importlib.metadata
 import importlib.util
 import sys
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+SUPPORTED = ">=0.2.29,<0.3"
+"""The jax-md versions this adaptor supports (keep in step with pyproject.toml)."""
+
+_HELPERS = (
+    "_cell_dimensions",
+    "_compute_hash_constants",
+    "cell_list",
+    "neighbor_list",
+    "CellList",
+    "NeighborList",
+    "NeighborListFormat",
+    "PartitionError",
+)
+_NEIGHBOR_LIST_FIELDS = frozenset({
+    "idx",
+    "reference_position",
+    "error",
+    "cell_list_capacity",
+    "max_occupancy",
+    "format",
+    "cell_size",
+    "cell_list_fn",
+    "update_fn",
+})
+
+
+def _installed_version() -> str:
+    try:
+        return importlib.metadata.version("jax-md")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def _load():
@@ -19,7 +64,7 @@ def _load():
         return importlib.import_module("jax_md.partition")
     spec = importlib.util.find_spec("jax_md")
     if spec is None:  # pragma: no cover - jax-md is a core dependency
-        raise ImportError("jax-md is not installed (pip install jax-md)")
+        raise ImportError(f"jax-md is not installed (pip install 'jax-md{SUPPORTED}')")
     sys.modules["jax_md"] = importlib.util.module_from_spec(spec)
     try:
         return importlib.import_module("jax_md.partition")
@@ -27,4 +72,151 @@ def _load():
         del sys.modules["jax_md"]
 
 
-partition = _load()
+def _field_names(cls) -> frozenset[str]:
+    if not dataclasses.is_dataclass(cls):
+        return frozenset()
+    return frozenset(f.name for f in dataclasses.fields(cls))
+
+
+def _check(partition) -> None:
+    """Raise ImportError unless ``partition`` offers what this adaptor uses.
+
+    Checks the private helpers and classes exist, ``NeighborList`` has exactly the fields
+    :func:`dense_neighbours` fills in, ``PartitionError`` is the single ``code`` field,
+    ``NeighborListFormat.Dense`` exists, and ``CellList`` has ``particle_cell_id`` (added in
+    0.2.29 together with the always-rebuild update and the wrapped cell hash this module
+    relies on; older releases would silently give different lists).
+    """
+    missing = [f"partition.{name}" for name in _HELPERS if not hasattr(partition, name)]
+    if not missing:
+        fields = _field_names(partition.NeighborList)
+        if fields != _NEIGHBOR_LIST_FIELDS:
+            missing.append(
+                f"NeighborList fields {sorted(_NEIGHBOR_LIST_FIELDS)} (has {sorted(fields)})"
+            )
+        if _field_names(partition.PartitionError) != {"code"}:
+            missing.append("PartitionError(code)")
+        if "particle_cell_id" not in _field_names(partition.CellList):
+            missing.append("CellList.particle_cell_id")
+        if not hasattr(partition.NeighborListFormat, "Dense"):
+            missing.append("NeighborListFormat.Dense")
+    if missing:
+        raise ImportError(
+            f"nauticle-jax supports jax-md {SUPPORTED}; the installed jax-md "
+            f"{_installed_version()} lacks {', '.join(missing)} "
+            f"(pip install 'jax-md{SUPPORTED}')"
+        )
+
+
+_partition = _load()
+_check(_partition)
+
+
+# ---------------------------------------------------------------------------------- cell grid
+def cells_per_side(box, cell_size: float) -> tuple[int, ...]:
+    """Cells per axis of jax-md's grid: ``floor(box / cell_size)`` (at least 1) in float32.
+
+    Args:
+        box: ``(D,)`` box side lengths (length units).
+        cell_size: minimum cell size (jax-md's ``r_cutoff``).
+
+    Returns:
+        ``D`` ints, as jax-md's ``_cell_dimensions`` computes them.
+    """
+    box32 = np.asarray(box, np.float32)
+    return tuple(int(max(1, c)) for c in np.floor(box32 / cell_size))
+
+
+def uses_cell_list(box, cell_size: float) -> bool:
+    """Whether jax-md builds a cell list (``cell_size < box / 3`` on every axis, in float32).
+
+    Otherwise jax-md's neighbour list takes all pairs as candidates.
+    """
+    box32 = np.asarray(box, np.float32)
+    return bool(np.all(np.float32(cell_size) < box32 / np.float32(3.0)))
+
+
+def cell_hash(x, box, cell_size: float) -> jax.Array:
+    """Flat cell index of each point, by the formula of jax-md's ``cell_list``.
+
+    Args:
+        x: ``(M, D)`` positions in jax-md's frame (``0 <= x < box``), ``D`` = 2 or 3.
+        box: ``(D,)`` box side lengths; every side at least 3 cells (see :func:`uses_cell_list`).
+        cell_size: minimum cell size.
+
+    Returns:
+        ``(M,)`` int32: ``floor(x / actual cell size)`` wrapped into the grid per axis, flattened
+        with axis 0 fastest, in ``0 .. prod(cells_per_side) - 1``.
+    """
+    box = np.asarray(box, np.float32).reshape(1, -1)
+    dim = box.shape[1]
+    _, size, per_side, _ = _partition._cell_dimensions(dim, box, cell_size)
+    mult = _partition._compute_hash_constants(dim, per_side)
+    index = jnp.mod(jnp.array(x / size, dtype=jnp.int32), per_side)
+    return jnp.sum(index * mult, axis=1)
+
+
+# ---------------------------------------------------------------------------------- neighbours
+def dense_neighbours(
+    points,
+    *,
+    displacement: Callable,
+    box,
+    cutoff: float,
+    capacity_multiplier: float,
+    mask_function: Callable,
+    cell_capacity: int | None,
+    max_occupancy: int,
+) -> tuple[jax.Array, jax.Array]:
+    """Build a ``Dense`` jax-md neighbour list at fixed capacity (jittable).
+
+    Goes through jax-md's update path with ``dr_threshold = 0`` (always a full rebuild) on a
+    template list holding the capacities, so nothing is sized from the data here.
+
+    Args:
+        points: ``(M, D)`` positions in jax-md's frame (``0 <= x < box`` on periodic axes),
+            ``D`` = 2 or 3.
+        displacement: jax-md displacement ``(ra (D,), rb (D,), **kwargs) -> (D,)``.
+        box: ``(D,)`` box side lengths (length units).
+        cutoff: candidate distance; also the minimum cell size.
+        capacity_multiplier: jax-md's cell-list head-room factor (used only when it re-sizes).
+        mask_function: jax-md custom mask ``(M, C) candidate indices -> (M, C) int32``; the
+            sentinel "no neighbour" is ``M``.
+        cell_capacity: cell-list capacity, or ``None`` for all-pairs candidates (only where
+            :func:`uses_cell_list` is False).
+        max_occupancy: ``K``, neighbour columns per point.
+
+    Returns:
+        ``(idx, overflow)``: ``idx`` ``(M, K)`` indices into ``points`` (sentinel ``M``, valid
+        entries of a row first), ``overflow`` ``()`` bool, True when the neighbour columns or
+        the cell list were too small.
+    """
+    p = _partition
+    box32 = np.asarray(box, np.float32)
+    dense = p.NeighborListFormat.Dense
+    fns = p.neighbor_list(
+        displacement,
+        box32,
+        r_cutoff=cutoff,
+        dr_threshold=0.0,
+        capacity_multiplier=capacity_multiplier,
+        mask_self=True,
+        custom_mask_function=mask_function,
+        format=dense,
+    )
+    cell_list_fn = None
+    if cell_capacity is not None:
+        cell_list_fn = p.cell_list(np.asarray(box, np.float32), cutoff, capacity_multiplier)
+    template = p.NeighborList(
+        idx=jnp.zeros((points.shape[0], max_occupancy), jnp.int32),  # unused by the rebuild
+        reference_position=points,  # unused: dr_threshold = 0 always rebuilds
+        error=p.PartitionError(code=jnp.zeros((), jnp.uint8)),
+        cell_list_capacity=cell_capacity,
+        max_occupancy=max_occupancy,
+        format=dense,
+        cell_size=cutoff,
+        cell_list_fn=cell_list_fn,
+        update_fn=None,
+    )
+    nbrs = fns.update(points, template)
+    return nbrs.idx, nbrs.did_buffer_overflow != 0

@@ -45,8 +45,8 @@ Implementation notes:
   ``dr_threshold = 0``: the skin test is ours because it must also rebuild the ghosts, and the
   custom mask closes over the current dead/unused masks, so the jax-md ``NeighborList`` is a
   template rebuilt inside each trace and not stored in :class:`NeighbourList` (its static
-  function fields would change the pytree structure under ``lax.scan``). This uses the
-  positional fields of ``jax_md.partition.NeighborList`` as of jax-md 0.2.29.
+  function fields would change the pytree structure under ``lax.scan``). All contact with
+  jax-md (that template, its cell grid and hash) is in :mod:`nauticle_jax._jaxmd`.
 * Rows are computed for ghost slots too (jax-md works on the whole point set) but emptied by the
   mask, so they cost time, never columns.
 """
@@ -64,8 +64,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from ._jaxmd import partition
 
+from . import _jaxmd
 from .domain import Domain
 
 __all__ = [
@@ -255,8 +255,6 @@ def _layout(spec: NeighbourSpec) -> _Layout:
     if d == 1:  # jax-md's cell list is 2-D/3-D only: pad with a flat second axis
         box.append(_MIN_CELLS_NON_PERIODIC * cutoff)
         periodic.append(False)
-    box32 = np.asarray(box, np.float32)
-    cells = tuple(int(max(1, c)) for c in np.floor(box32 / cutoff))  # as jax-md's _cell_dimensions
     patterns = mirror_patterns(dom)
     signs = np.ones((len(patterns) + 1, d))
     offsets = np.zeros((len(patterns) + 1, d))
@@ -271,13 +269,12 @@ def _layout(spec: NeighbourSpec) -> _Layout:
         box=tuple(box),
         shift=tuple(shift),
         periodic=tuple(periodic),
-        cells=cells,
+        cells=_jaxmd.cells_per_side(box, cutoff),
         cutoff=cutoff,
         patterns=patterns,
         signs=signs,
         offsets=offsets,
-        # jax-md's own test: jnp.all(cell_size < box / 3) with a float32 box
-        use_cells=bool(np.all(np.float32(cutoff) < box32 / np.float32(3.0))),
+        use_cells=_jaxmd.uses_cell_list(box, cutoff),
     )
 
 
@@ -359,15 +356,6 @@ def _to_frame(lay: _Layout, x):
     return x
 
 
-def _cell_hash(lay: _Layout, x):
-    """jax-md's cell hash of frame positions (``partition.cell_list``'s formula)."""
-    box = np.asarray(lay.box, np.float32).reshape(1, -1)
-    _, cell_size, cells_per_side, _ = partition._cell_dimensions(lay.dim_int, box, lay.cutoff)
-    mult = partition._compute_hash_constants(lay.dim_int, cells_per_side)
-    index = jnp.mod(jnp.array(x / cell_size, dtype=jnp.int32), cells_per_side)
-    return jnp.sum(index * mult, axis=1)
-
-
 @functools.partial(jax.jit, static_argnums=0)
 def _measure(spec: NeighbourSpec, r, alive):
     """Ghost count, dead count and the cell filling of alive real particles plus all ghosts.
@@ -392,7 +380,8 @@ def _measure(spec: NeighbourSpec, r, alive):
     ghosts = (sign * r[None] + offset).reshape(-1, d)  # same arithmetic as _ghost_positions
     x = _to_frame(lay, jnp.concatenate([r, ghosts]))
     weight = jnp.concatenate([alive, masks.reshape(-1)]).astype(jnp.int32)
-    filling = jax.ops.segment_sum(weight, _cell_hash(lay, x), int(np.prod(lay.cells)))
+    cell = _jaxmd.cell_hash(x, lay.box, lay.cutoff)
+    filling = jax.ops.segment_sum(weight, cell, int(np.prod(lay.cells)))
     return count, n_dead, filling
 
 
@@ -454,20 +443,6 @@ def _mask_function(parked, empty_rows):
         return jnp.where(bad, n_ext, idx).astype(jnp.int32)
 
     return mask
-
-
-def _jaxmd_fns(spec: NeighbourSpec, parked, empty_rows):
-    lay = _layout(spec)
-    return partition.neighbor_list(
-        _frame_displacement(lay),
-        np.asarray(lay.box, np.float32),
-        r_cutoff=lay.cutoff,
-        dr_threshold=0.0,  # the skin test is ours (it must also rebuild the ghosts)
-        capacity_multiplier=spec.capacity_multiplier,
-        mask_self=True,
-        custom_mask_function=_mask_function(parked, empty_rows),
-        format=partition.NeighborListFormat.Dense,
-    )
 
 
 # ---------------------------------------------------------------------------------- public API
@@ -554,25 +529,20 @@ def _rebuild(spec: NeighbourSpec, nl: NeighbourList, r, alive) -> NeighbourList:
     g = nl.ghost_src.shape[0]
     ghost_src, ghost_sign, ghost_offset, count = _build_ghosts(spec, r, alive, g)
     points, parked, empty_rows = _jaxmd_points(spec, r, alive, ghost_src, ghost_sign, ghost_offset)
-    fns = _jaxmd_fns(spec, parked, empty_rows)
-    use_cells = nl.cell_capacity is not None
-    template = partition.NeighborList(
-        jnp.zeros((n + g, k), jnp.int32),  # idx (unused by the rebuild)
-        points,  # reference_position (unused: dr_threshold = 0 always rebuilds)
-        partition.PartitionError(jnp.zeros((), jnp.uint8)),
-        nl.cell_capacity,
-        k,  # max_occupancy
-        partition.NeighborListFormat.Dense,
-        lay.cutoff,  # cell_size
-        partition.cell_list(np.asarray(lay.box, np.float32), lay.cutoff, spec.capacity_multiplier)
-        if use_cells
-        else None,
-        None,  # update_fn
+    # always a full rebuild: the skin test is ours (it must also rebuild the ghosts)
+    idx, jaxmd_overflow = _jaxmd.dense_neighbours(
+        points,
+        displacement=_frame_displacement(lay),
+        box=lay.box,
+        cutoff=lay.cutoff,
+        capacity_multiplier=spec.capacity_multiplier,
+        mask_function=_mask_function(parked, empty_rows),
+        cell_capacity=nl.cell_capacity,
+        max_occupancy=k,
     )
-    nbrs = fns.update(points, template)
-    overflow = nl.did_overflow | (count > g) | (nbrs.did_buffer_overflow != 0)
+    overflow = nl.did_overflow | (count > g) | jaxmd_overflow
     return NeighbourList(
-        idx=jnp.asarray(nbrs.idx[:n], jnp.int32),
+        idx=jnp.asarray(idx[:n], jnp.int32),
         ghost_src=ghost_src,
         ghost_sign=ghost_sign,
         ghost_offset=ghost_offset,

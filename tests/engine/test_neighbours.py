@@ -11,12 +11,16 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import pathlib
+import tomllib
+import types
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from nauticle_jax import _jaxmd
 from nauticle_jax.domain import BOUNDARY_KINDS, Domain
 from nauticle_jax.neighbours import (
     NeighbourList,
@@ -528,3 +532,26 @@ def test_forced_rebuild_on_100x100_periodic_lattice_finds_28_neighbours_each():
     per_row = np.sum(np.asarray(mask & (dist < spec.radius)), axis=1)
     # lattice points within 3.1 dx of the origin, excluding itself: 28
     assert np.all(per_row == 28) and not bool(out.did_overflow)
+
+
+# ---------------------------------------------------------------------------- jax-md adaptor
+def test_jaxmd_bounds_in_pyproject_match_the_adaptor():
+    pyproject = pathlib.Path(__file__).parents[2] / "pyproject.toml"
+    deps = tomllib.loads(pyproject.read_text())["project"]["dependencies"]
+    assert f"jax-md{_jaxmd.SUPPORTED}" in deps
+
+
+def test_jaxmd_adaptor_rejects_an_incompatible_partition_module():
+    with pytest.raises(ImportError, match=r"jax-md >=0\.2\.29,<0\.3.*_cell_dimensions"):
+        _jaxmd._check(types.SimpleNamespace())
+
+    @dataclasses.dataclass
+    class OldCellList:  # jax-md <= 0.2.28: no particle_cell_id
+        position_buffer: object
+        id_buffer: object
+
+    old = types.SimpleNamespace(**{name: getattr(_jaxmd._partition, name) for name in _jaxmd._HELPERS})
+    old.CellList = OldCellList
+    with pytest.raises(ImportError, match="CellList.particle_cell_id"):
+        _jaxmd._check(old)
+    _jaxmd._check(_jaxmd._partition)  # the installed jax-md passes
