@@ -34,8 +34,6 @@ SECTION_NAMES = {"simulation", "workspace", "case", "variables", "constants", "f
 NOT_SUPPORTED_SIMULATION = {
     "splitter": "adaptive particle refinement (splitting)",
     "merger": "adaptive particle refinement (merging)",
-    "sink": "particle sinks",
-    "emitter": "particle emitters",
     "background": "background-grid interpolation",
     "solid": "STL solid walls",
     "time_series": "time-series input",
@@ -183,6 +181,25 @@ class GridDecl:
 
 
 @dataclass(frozen=True)
+class SinkDecl:
+    """A ``sink:`` block: every step, particles where ``condition`` holds are removed."""
+
+    condition: Text
+    at: Located
+
+
+@dataclass(frozen=True)
+class EmitterDecl:
+    """An ``emitter:`` block: every step where ``condition`` holds, one particle is added at
+    every node of its ``grid`` blocks, its fields set by ``initializer``."""
+
+    condition: Text
+    grids: tuple[GridDecl, ...]
+    initializer: tuple[tuple[str, Text], ...]
+    at: Located
+
+
+@dataclass(frozen=True)
 class OutputDecl:
     """One ``output:`` block: a text series of ``time data...`` lines."""
 
@@ -218,6 +235,9 @@ class Case:
     outputs: tuple[OutputDecl, ...] = ()
     initial_condition: InitialCondition | None = None
     integrate: IntegrateDecl | None = None
+    capacity: Text | None = None             # particle_system.capacity (particle slots)
+    sinks: tuple[SinkDecl, ...] = ()
+    emitters: tuple[EmitterDecl, ...] = ()
 
     @property
     def folder(self) -> Path:
@@ -560,6 +580,43 @@ def _outputs(reader: _Reader, nodes, path) -> tuple[OutputDecl, ...]:
     return tuple(out)
 
 
+def _sinks(reader: _Reader, nodes, path) -> tuple[SinkDecl, ...]:
+    out = []
+    for i, node in enumerate(nodes):
+        sub = f"{path}[{i}]" if len(nodes) > 1 else path
+        m = reader.mapping(node, sub, {"condition": None})
+        cond = m.get("condition")
+        text = reader.sfl(cond, f"{sub}.condition") if cond is not None else \
+            Text(parse("false"), reader.at(m, f"{sub}.condition"))
+        out.append(SinkDecl(text, reader.at(m, sub)))
+    return tuple(out)
+
+
+def _emitters(reader: _Reader, nodes, path, field_names: set[str]) -> tuple[EmitterDecl, ...]:
+    out = []
+    for i, node in enumerate(nodes):
+        sub = f"{path}[{i}]" if len(nodes) > 1 else path
+        m = reader.mapping(node, sub, {"condition": None, "grid": None, "initializer": None},
+                           repeatable={"grid"})
+        cond = m.get("condition")
+        text = reader.sfl(cond, f"{sub}.condition") if cond is not None else \
+            Text(parse("false"), reader.at(m, f"{sub}.condition"))
+        grids = tuple(_grid(reader, g, f"{sub}.grid[{j}]")
+                      for j, g in enumerate(m.get_all("grid")))
+        if not grids:
+            raise reader.at(m, sub).error("an emitter needs at least one 'grid' block (where "
+                                          "its particles appear)")
+        init = []
+        init_node = m.get("initializer")
+        if init_node is not None:
+            im = reader.mapping(init_node, f"{sub}.initializer",
+                                {n: None for n in sorted(field_names)})
+            for name, value in im.items:
+                init.append((name, reader.sfl(value, f"{sub}.initializer.{name}")))
+        out.append(EmitterDecl(text, grids, tuple(init), reader.at(m, sub)))
+    return tuple(out)
+
+
 def _initial_condition(reader: _Reader, node, path) -> InitialCondition:
     m = reader.mapping(node, path, {"file": None, "frame": None})
     if m.get("file") is None:
@@ -589,9 +646,11 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
     if root.get("simulation") is None:
         raise reader.at(root, "(top level)").error("a scene file starts with 'simulation:'")
     sim_keys: dict[str, str | None] = {"initial_condition": None, "case": None,
-                                       "parameter_space": None, "output": None}
+                                       "parameter_space": None, "output": None, "sink": None,
+                                       "emitter": None}
     sim_keys.update(NOT_SUPPORTED_SIMULATION)
-    sim = reader.mapping(root.get("simulation"), "simulation", sim_keys, repeatable={"output"})
+    sim = reader.mapping(root.get("simulation"), "simulation", sim_keys,
+                         repeatable={"output", "sink", "emitter"})
     ic_node = sim.get("initial_condition")
     initial = None if ic_node is None else _initial_condition(
         reader, ic_node, "simulation.initial_condition")
@@ -615,12 +674,14 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
                              hint="the time step is a variable: equations may assign it")
     variables = _definitions(reader, ws.get("variables"), "simulation.case.workspace.variables",
                              reserved, taken, "a variable")
-    domain, grids = None, ()
+    domain, grids, capacity = None, (), None
     ps_node = ws.get("particle_system")
     if ps_node is not None:
         ps_path = "simulation.case.workspace.particle_system"
-        ps = reader.mapping(ps_node, ps_path, {"domain": None, "grid": None,
+        ps = reader.mapping(ps_node, ps_path, {"domain": None, "grid": None, "capacity": None,
                                                "springs": "bonded springs"}, repeatable={"grid"})
+        if ps.get("capacity") is not None:
+            capacity = reader.sfl(ps.get("capacity"), f"{ps_path}.capacity")
         if ps.get("domain") is None:
             raise reader.at(ps, ps_path).error("the particle system needs a 'domain'")
         domain = _domain(reader, ps.get("domain"), f"{ps_path}.domain")
@@ -652,9 +713,16 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
         params.setdefault(k, Text(parse(default), Located(fname, None,
                                                           f"simulation.parameter_space.{k}")))
     outputs = _outputs(reader, sim.get_all("output"), "simulation.output")
+    sinks = _sinks(reader, sim.get_all("sink"), "simulation.sink")
+    emitters = _emitters(reader, sim.get_all("emitter"), "simulation.emitter",
+                         {f.name for f in fields})
+    if (sinks or emitters) and domain is None:
+        raise reader.at(sim, "simulation").error(
+            "sinks and emitters need particles: add a particle_system with a domain")
     return Case(file=file, text=text, constants=constants, variables=variables, domain=domain,
                 grids=grids, fields=fields, equations=equations, parameters=params,
-                outputs=outputs, initial_condition=initial, integrate=integrate)
+                outputs=outputs, initial_condition=initial, integrate=integrate,
+                capacity=capacity, sinks=sinks, emitters=emitters)
 
 
 def load_case(path: str | Path, reserved: set[str] | None = None) -> Case:

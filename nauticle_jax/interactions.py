@@ -190,7 +190,7 @@ class Interactions:
     capacity_multiplier = 1.25  # head-room of freshly allocated buffers over the measured need
 
     def __init__(self, plan, radius: float, radius_note: str, skin: float | None,
-                 initial_positions: np.ndarray, dtype):
+                 initial_positions: np.ndarray, dtype, initial_alive: np.ndarray | None = None):
         self.plan = plan
         if plan.domain is None:
             raise CaseError("neighbour operators need a particle_system with a domain")
@@ -211,14 +211,17 @@ class Interactions:
                             "(or domain.skin)") from None
         self.asymmetric = {f.name for f in plan.fields if not f.symmetric}
         self._r0 = np.asarray(initial_positions, dtype=dtype).reshape(len(initial_positions), -1)
+        self._alive0 = None if initial_alive is None else np.asarray(initial_alive, bool)
         self._initial = None
 
     @classmethod
     def for_scene(cls, plan, setup, registry: Registry, initial_values: dict) -> "Interactions":
         """The neighbour configuration of a planned scene (its radius, skin and positions)."""
+        from .population import slot_layout
+
         radius, note = interaction_radius(plan, setup.constant_values, registry)
-        r0 = initial_values.get("r", setup.positions)
-        return cls(plan, radius, note, setup.skin, np.asarray(r0), plan.dtype)
+        r0, _, alive0 = slot_layout(plan, setup, initial_values)
+        return cls(plan, radius, note, setup.skin, r0, plan.dtype, alive0)
 
     # --- host side ------------------------------------------------------------------------------
     def attach(self, state: State, fields, sizes: tuple | None = None) -> State:
@@ -270,12 +273,14 @@ class Interactions:
         """The list of the scene's initial positions (allocated once, on the host)."""
         if self._initial is None:
             with jax.ensure_compile_time_eval():
-                self._initial = nb.allocate(self.spec, jnp.asarray(self._r0))
+                alive = None if self._alive0 is None else jnp.asarray(self._alive0)
+                self._initial = nb.allocate(self.spec, jnp.asarray(self._r0), alive)
         return self._initial
 
     def initial_context(self, r) -> PairContext:
         """A neighbourhood of the initial positions, for initial values that use neighbours."""
-        return PairContext(self, self.initial_list(), _as_2d(r, self.dim), None, self.dim)
+        alive = None if self._alive0 is None else jnp.asarray(self._alive0)
+        return PairContext(self, self.initial_list(), _as_2d(r, self.dim), alive, self.dim)
 
     # --- traced hooks ---------------------------------------------------------------------------
     def frame_start(self, state: State, fields) -> State:

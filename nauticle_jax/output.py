@@ -8,7 +8,10 @@ Layout of ``<out>/scene.h5``::
     frames/time (F,), frames/step (F,), frames/index (F,)
     frames/fields/<name>    (F, N, *tshape)      every printable field, and r
     frames/variables/<name> (F, *tshape)
-    frames/alive            (F, N)               only with cutoff boundaries
+    frames/alive            (F, N)               with cutoff boundaries, sinks or emitters
+    frames/fields/id, gid   (F, N)               with sinks or emitters: ids per frame (-1:
+                                                 free slot); N grows if the run outgrew its
+                                                 slots (earlier frames padded, not alive)
     checkpoint/...                               the whole state after the last frame
 
 The checkpoint is rewritten after every frame, so a run that stops (divergence, Ctrl-C, a
@@ -128,13 +131,20 @@ class H5Store:
         self.file.require_group("frames")
         self.file.flush()
 
-    def _append(self, name: str, value: np.ndarray) -> None:
+    def _append(self, name: str, value: np.ndarray, slots: bool = False) -> None:
+        """Append one frame's value; ``slots``: its first axis is the particle slots, which may
+        grow during a run (earlier frames are then padded, their extra slots not alive)."""
         value = np.asarray(value)
         if name not in self.file:
-            self.file.create_dataset(name, data=value[None], maxshape=(None,) + value.shape,
+            grow = (None,) if slots else value.shape[:1]
+            self.file.create_dataset(name, data=value[None],
+                                     maxshape=(None,) + grow + value.shape[1:],
                                      chunks=(1,) + value.shape if value.size else None)
             return
         ds = self.file[name]
+        if slots and ds.maxshape[1] is None and value.shape[0] > ds.shape[1] and \
+                ds.shape[2:] == value.shape[1:]:
+            ds.resize(value.shape[0], axis=1)
         if ds.shape[1:] != value.shape:
             raise ResumeError(f"{self.path}: '{name}' has shape {ds.shape[1:]} in the file but "
                               f"{value.shape} now")
@@ -148,11 +158,11 @@ class H5Store:
         self._append("frames/time", np.asarray(time, dtype=np.float64))
         self._append("frames/step", np.asarray(step))
         for name, v in fields.items():
-            self._append(f"frames/fields/{name}", v)
+            self._append(f"frames/fields/{name}", v, slots=True)
         for name, v in variables.items():
             self._append(f"frames/variables/{name}", v)
         if alive is not None:
-            self._append("frames/alive", alive)
+            self._append("frames/alive", alive, slots=True)
 
     def truncate_after(self, index: int) -> None:
         """Drop frames with index > ``index`` (a resumed run rewrites them)."""
@@ -219,7 +229,11 @@ def read_h5_frame(path: Path, frame: int | None) -> dict[str, Any]:
             k += count
         if not 0 <= k < count:
             raise CaseError(f"'{path}' holds frames 0..{count - 1}; frame {frame} does not exist")
-        out = {"fields": {n: d[k] for n, d in f["frames/fields"].items()},
+        fields = {n: d[k] for n, d in f["frames/fields"].items()}
+        if "frames/alive" in f:  # the particles living at that frame
+            alive = np.asarray(f["frames/alive"][k], bool)
+            fields = {n: v[alive] for n, v in fields.items()}
+        out = {"fields": fields,
                "variables": {n: d[k] for n, d in f["frames/variables"].items()}
                if "frames/variables" in f else {},
                "time": float(f["frames/time"][k]), "index": int(f["frames/index"][k])}

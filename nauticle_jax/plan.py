@@ -17,7 +17,7 @@ through them).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -87,6 +87,26 @@ class IteratePlan:
     writes: tuple[str, ...]
     where: str
     needs_neighbours: bool
+
+
+@dataclass(frozen=True)
+class SinkPlan:
+    """A population block: particles where ``condition`` holds are removed (features §3.7)."""
+
+    condition: Expression
+    where: str
+
+
+@dataclass(frozen=True)
+class EmitterPlan:
+    """A population block: where ``condition`` holds, ``count`` particles appear at the nodes
+    of emitter ``index`` (``Setup.emitter_points[index]``), with fields from ``initializer``."""
+
+    index: int
+    count: int
+    condition: Expression
+    initializer: tuple[tuple[str, Expression], ...]
+    where: str
 
 
 @dataclass(frozen=True)
@@ -221,12 +241,19 @@ class Plan:
     run_condition: Expression | None
     outputs: tuple[OutputPlan, ...]
     integrate: "IntegratePlan | None" = None
-    # The step as blocks, in order: the integrate block (if any), then one EquationPlan per
-    # equation (an assign block) or an IteratePlan per iterate group.
+    # The step as blocks, in order: population blocks (sinks, then emitters, as the
+    # original), the integrate block (if any), then one EquationPlan per equation (an assign
+    # block) or an IteratePlan per iterate group.
     schedule: tuple = ()
+    capacity: int = 0             # particle slots (>= n); more than n when particles come and go
     periodic_jump: bool = False   # some expression reads the wrap counter periodic_jump
     notes: tuple[str, ...] = ()
     pair_needs: tuple[PairNeed, ...] = ()   # every pair-summing call of the loop's expressions
+
+    @property
+    def population(self) -> bool:
+        """True when particles come and go (sinks, emitters): an alive mask and carried ids."""
+        return any(isinstance(b, (SinkPlan, EmitterPlan)) for b in self.schedule)
 
     @property
     def iterations(self) -> tuple[IteratePlan, ...]:
@@ -250,6 +277,13 @@ class Plan:
                 yield e.name, e.condition, e.where
         for block in self.iterations:
             yield block.name, block.until, block.where
+        for b in self.schedule:
+            if isinstance(b, SinkPlan):
+                yield "sink", b.condition, b.where
+            elif isinstance(b, EmitterPlan):
+                yield "emitter", b.condition, b.where
+                for name, expr in b.initializer:
+                    yield f"emitter initializer {name}", expr, b.where
         if self.integrate:
             for r in self.integrate.rates:
                 yield f"d{r.name}/dt", r.rate, r.where
@@ -283,6 +317,8 @@ class Setup:
     field_exprs: dict[str, Text]
     static_values: dict[str, np.ndarray] = field(default_factory=dict)
     skin: float | None = None             # domain.skin (None: a fraction of the radius)
+    emitter_points: list[np.ndarray] = field(default_factory=list)   # (M_i, d) per emitter
+    emitter_gids: list[np.ndarray] = field(default_factory=list)     # (M_i,) per emitter
 
 
 def _names(expr: Expression) -> set[str]:
@@ -364,12 +400,12 @@ def _domain(case: Case, host: HostContext) -> tuple[Domain, tuple[float, ...]]:
     return domain, tuple(float(c) for c in cell)
 
 
-def _grids(case: Case, host: HostContext, dim: int,
+def _grids(grids, host: HostContext, dim: int,
            domain: Domain) -> tuple[np.ndarray, np.ndarray]:
     blocks, gids = [], []
     lo, hi = np.array(domain.lower), np.array(domain.upper)
     first = 0
-    for g in case.grids:
+    for g in grids:
         gid = _scalar(host.evaluate(g.gid), g.gid.at, "gid")
         if g.file is not None:
             try:
@@ -402,8 +438,12 @@ def _grids(case: Case, host: HostContext, dim: int,
     return np.concatenate(blocks), np.concatenate(gids)
 
 
-def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[Plan, Setup]:
-    """Analyse a validated case: the static :class:`Plan` and the host :class:`Setup`."""
+def make_plan(case: Case, registry: Registry, dtype: str = "float64",
+              capacity: int | None = None) -> tuple[Plan, Setup]:
+    """Analyse a validated case: the static :class:`Plan` and the host :class:`Setup`.
+
+    ``capacity`` overrides ``particle_system.capacity`` (a run that outgrew its slots).
+    """
     np_dtype = np.dtype(dtype)
     constants = list(case.constants)
     variables = list(case.variables)
@@ -487,6 +527,21 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
         integrate = _plan_integrate(case.integrate, plan_equation, analyse, check_target,
                                     written, var_names)
         schedule.insert(0, integrate)
+    population: list = []
+    for sink in case.sinks:
+        analyse(sink.condition.expr, sink.condition.at.describe())
+        population.append(SinkPlan(sink.condition.expr, sink.condition.at.describe()))
+    for k, em in enumerate(case.emitters):
+        analyse(em.condition.expr, em.condition.at.describe())
+        init = []
+        for name, text in em.initializer:
+            analyse(text.expr, text.at.describe())
+            init.append((name, text.expr))
+        population.append(EmitterPlan(k, 0, em.condition.expr, tuple(init),
+                                      em.condition.at.describe()))
+    schedule = population + schedule
+    if population:  # new particles need every value carried, and they move into free slots
+        written |= set(field_names) | {"r"}
     random, needs_nbrs = flags["random"], flags["neighbours"]
     for o in case.outputs:
         for t in (o.data, o.time, o.condition):
@@ -505,10 +560,12 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
         for t in (d.cell_size, d.minimum, d.maximum, d.boundary, d.skin):
             if t is not None:
                 roots |= _names(t.expr)
-        for g in case.grids:
+        for g in case.grids + tuple(g for e in case.emitters for g in e.grids):
             for t in (g.gid, g.gpos, g.gsize, g.goffset, g.gip_dist):
                 if t is not None:
                     roots |= _names(t.expr)
+        if case.capacity is not None:
+            roots |= _names(case.capacity.expr)
     for k, t in case.parameters.items():
         if k != "run_simulation":
             roots |= _names(t.expr)
@@ -553,6 +610,8 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
 
     domain = cell_size = skin = None
     positions = gid = None
+    emitter_points: list[np.ndarray] = []
+    emitter_gids: list[np.ndarray] = []
     dim = None
     n = 0
     if case.domain is not None:
@@ -568,12 +627,42 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
             if not skin >= 0:
                 raise case.domain.skin.at.error(f"skin must not be negative, got {skin:g}")
         host.purpose = "a grid"
-        positions, gid = _grids(case, host, dim, domain)
+        positions, gid = _grids(case.grids, host, dim, domain)
         n = len(positions)
-        if n == 0 and case.initial_condition is None:
+        if n == 0 and case.initial_condition is None and not case.emitters:
             raise case.domain.at.error("the grids generate no particles",
                                        hint="check gsize against gip_dist")
+        host.purpose = "an emitter grid"
+        for em in case.emitters:
+            pts, gids = _grids(em.grids, host, dim, domain)
+            if len(pts) == 0:
+                raise em.at.error("the emitter's grids generate no particles",
+                                  hint="check gsize against gip_dist")
+            emitter_points.append(pts)
+            emitter_gids.append(gids)
+        schedule = [replace(b, count=len(emitter_points[b.index]))
+                    if isinstance(b, EmitterPlan) else b for b in schedule]
         host.values = values
+
+    # --- particle slots ---------------------------------------------------------------------
+    capacity_override, capacity = capacity, n
+    if case.emitters:  # room for four emissions of every emitter before the first growth
+        capacity = n + 4 * sum(len(p) for p in emitter_points)
+    if case.capacity is not None:
+        host.purpose = "the capacity"
+        at = case.capacity.at
+        value = _scalar(host.evaluate(case.capacity), at, "capacity")
+        capacity = _integer(value, at, "capacity", 1)
+        if capacity < n:
+            raise at.error(f"capacity {capacity} is smaller than the {n} particles the grids "
+                           "generate", hint=f"capacity is the number of particle slots: >= {n}")
+    if capacity_override is not None and population:
+        capacity = max(capacity_override, n)
+    if capacity > n and not population:
+        if case.capacity is not None:
+            notes.append(f"capacity {capacity} is not used: no sink or emitter changes the "
+                         f"particles, so the scene keeps its {n} slots")
+        capacity = n
 
     # --- parameter space ------------------------------------------------------------------
     host.purpose = "the parameter space"
@@ -642,13 +731,15 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64") -> tuple[P
                                   "file_name_digits", 1),
         output_format="binary" if pvals["output_format"] == 1 else "ascii",
         seed=_integer(pvals["seed"], p_at["seed"], "seed"), run_condition=run_condition,
-        outputs=outputs, integrate=integrate, schedule=tuple(schedule), periodic_jump="periodic_jump" in read,
+        outputs=outputs, integrate=integrate, schedule=tuple(schedule), capacity=capacity,
+        periodic_jump="periodic_jump" in read,
         notes=tuple(notes), pair_needs=tuple(pair_needs))
     setup = Setup(positions=positions, gid=gid, field_files=field_files, constant_values=values,
                   params=params, constant_exprs=const_expr,
                   variable_exprs={v.name: v.value for v in variables},
                   field_exprs={f.name: f.value for f in case.fields},
-                  static_values={c: values[c] for c in static}, skin=skin)
+                  static_values={c: values[c] for c in static}, skin=skin,
+                  emitter_points=emitter_points, emitter_gids=emitter_gids)
     return plan, setup
 
 

@@ -22,10 +22,10 @@ from sfl.errors import SFLArgumentError
 from sfl.evaluator import describe_shape, evaluate_expression
 from sfl.registry import Registry
 
-from . import generation
+from . import generation, population
 from .context import SceneContext, builtin_symbols
 from .errors import CaseError
-from .plan import IntegratePlan, IteratePlan, Plan, Setup, with_shapes
+from .plan import EmitterPlan, IntegratePlan, IteratePlan, Plan, Setup, SinkPlan, with_shapes
 from .state import State
 
 
@@ -56,8 +56,11 @@ class Program:
         self.setup = setup
         self.plan = plan
         self.dtype = jnp.dtype(plan.dtype)
-        self.n = plan.n
         self.initial_values = initial_values or {}
+        # particle slots: the particles, or the capacity when particles come and go
+        self.slot_r, self.slot_gid, self.slot_alive = population.slot_layout(
+            plan, setup, self.initial_values)
+        self.n = len(self.slot_r)
         self.trace_count = 0
         self.interactions = None
         if interactions_factory is not None:
@@ -73,6 +76,8 @@ class Program:
         self.carried = tuple(f.name for f in self.plan.fields if f.name in written)
         if self.n:
             self.carried = (("r",) if self.plan.r_assigned else ()) + self.carried
+        if self.plan.population:
+            self.carried += population.IDENTITY_FIELDS
         if self.plan.periodic_jump:
             if not self.n:
                 raise CaseError("periodic_jump counts wraps of particles, but the scene has none")
@@ -128,7 +133,7 @@ class Program:
 
     def _builtins(self, state: State | None = None, write_case=None) -> dict[str, Val]:
         return builtin_symbols(
-            self.n, self.plan.dim, self.dtype, self.setup.gid,
+            self.n, self.plan.dim, self.dtype, self.slot_gid,
             alive=None if state is None else state.alive,
             write_case=jnp.zeros((), self.dtype) if write_case is None else write_case,
             substeps=None if state is None else state.substeps,
@@ -141,14 +146,19 @@ class Program:
         fields: dict[str, jax.Array] = {}
         variables: dict[str, jax.Array] = {}
         if self.n:
-            r = np.asarray(self.initial_values.get("r", setup.positions))
-            fields["r"] = jnp.asarray(r.reshape(self.n, -1)[:, 0] if plan.dim == 1 else r,
-                                      self.dtype)
+            r = self.slot_r
+            fields["r"] = jnp.asarray(r[:, 0] if plan.dim == 1 else r, self.dtype)
+            if plan.population:  # identities: -1 in free slots
+                ids = np.where(self.slot_alive, np.arange(self.n), -1)
+                fields["id"] = jnp.asarray(ids, self.dtype)
+                fields["gid"] = jnp.asarray(self.slot_gid, self.dtype)
             if plan.periodic_jump:  # wraps across periodic boundaries, per axis
                 fields["periodic_jump"] = jnp.zeros_like(fields["r"])
+        alive0 = None if self.slot_alive is None else jnp.asarray(self.slot_alive)
         ctx = SceneContext(self.registry, self.dtype, self.n or None, fields=fields,
                            variables=variables, history={}, constants=consts,
-                           builtins=self._builtins(), key=jax.random.fold_in(key, 1))
+                           builtins=self._builtins(), key=jax.random.fold_in(key, 1),
+                           alive=alive0)
         if self.interactions is not None:  # initial values may sum over neighbours too
             ctx.interactions = self.interactions.initial_context(fields["r"])
         for name, text in setup.variable_exprs.items():
@@ -161,21 +171,24 @@ class Program:
         for name, text in setup.field_exprs.items():
             ctx.per_particle = True
             val = evaluate_expression(text.expr, ctx, where=text.at.describe())
+            computed = jnp.asarray(ctx.per_particle_data(val), self.dtype)
+            given = None
             if name in self.initial_values:
-                fields[name] = jnp.asarray(self.initial_values[name], self.dtype)
-                continue
-            if name in self._file_data:
+                given = jnp.asarray(self.initial_values[name], self.dtype)
+            elif name in self._file_data:
                 table = self._file_data[name]
                 numel = int(np.prod(val.tshape))
-                if table.shape != (self.n, numel):
+                if table.shape != (plan.n, numel):
                     raise text.at.error(
                         f"field '{name}': '{setup.field_files[name].name}' holds "
-                        f"{table.shape[0]} rows of {table.shape[1]} numbers; expected {self.n} "
+                        f"{table.shape[0]} rows of {table.shape[1]} numbers; expected {plan.n} "
                         f"rows (one per particle) of {numel} (the shape of its value, "
                         f"{describe_shape(val.tshape)})")
-                fields[name] = jnp.asarray(table.reshape((self.n,) + val.tshape), self.dtype)
-                continue
-            fields[name] = jnp.asarray(ctx.per_particle_data(val), self.dtype)
+                given = jnp.asarray(table.reshape((plan.n,) + val.tshape), self.dtype)
+            if given is not None:  # the particles' values; free slots keep the computed ones
+                computed = given if given.shape[0] == self.n else \
+                    computed.at[:given.shape[0]].set(given)
+            fields[name] = computed
         return fields, variables
 
     def init(self, params: dict[str, Any] | None = None, key: jax.Array | None = None,
@@ -196,11 +209,14 @@ class Program:
                 raise CaseError(f"'{name}' is read before its last assignment, but no "
                                 "equation assigns it")
         alive = None
-        if (self.plan.domain is not None and "cutoff" in self.plan.domain.boundary
+        if self.slot_alive is not None:
+            alive = jnp.asarray(self.slot_alive)
+        elif (self.plan.domain is not None and "cutoff" in self.plan.domain.boundary
                 and self.plan.r_assigned):  # particles can leave only if they move
             alive = jnp.ones((self.n,), bool)
         counters = {unconverged_key(b.name): jnp.zeros((), jnp.int32)
                     for b in self.plan.iterations}
+        counters.update(population.initial_counters(self.plan))
         state = State(fields=carried, variables=variables, history=history,
                       time=jnp.zeros((), self.dtype), step=jnp.zeros((), jnp.int32),
                       substeps=jnp.zeros((), jnp.int32),
@@ -211,6 +227,29 @@ class Program:
         if self.interactions is not None:
             state = self.interactions.attach(state, self.all_fields(params, state))
         return state
+
+    def adopt(self, state: State, params) -> State:
+        """``state`` of the same scene with fewer particle slots, moved into this program's
+        slots (the extra slots free; host side, e.g. after a run outgrew its capacity)."""
+        old = state.alive.shape[0]
+        extra = self.n - old
+        if extra < 0:
+            raise CaseError(f"cannot move {old} particle slots into {self.n}")
+
+        def pad(x, fill=0):
+            x = jnp.asarray(x)
+            return jnp.concatenate([x, jnp.full((extra,) + x.shape[1:], fill, x.dtype)])
+
+        fields = {k: pad(v, -1 if k == "id" else 0) for k, v in state.fields.items()}
+        if "r" in fields:  # free slots are parked like the initial ones
+            fields["r"] = fields["r"].at[old:].set(jnp.asarray(
+                self.slot_r[old:, 0] if self.plan.dim == 1 else self.slot_r[old:], self.dtype))
+        history = {k: pad(v) if k in state.fields else v for k, v in state.history.items()}
+        new = state.replace(fields=fields, history=history, alive=pad(state.alive, False),
+                            neighbours=None)
+        if self.interactions is not None:
+            new = self.interactions.attach(new, self.all_fields(params, new))
+        return new
 
     def frozen(self, params: dict[str, Any]) -> dict[str, jax.Array]:
         """Fields no equation writes (``r`` too if it never moves), computed from ``params``."""
@@ -276,7 +315,11 @@ class Program:
         if self.interactions is not None:
             ctx.interactions = self.interactions.begin(state, fields, presets)
         for block in plan.schedule:
-            if isinstance(block, IntegratePlan):
+            if isinstance(block, SinkPlan):
+                population.sink(self, ctx, block)
+            elif isinstance(block, EmitterPlan):
+                population.emitter(self, ctx, block)
+            elif isinstance(block, IntegratePlan):
                 self._integrate(ctx, block)
             elif isinstance(block, IteratePlan):
                 self._iterate(ctx, block, differentiable)
@@ -289,6 +332,18 @@ class Program:
                              variables=ctx.variables, history=ctx.history,
                              key=key if key is not None else state.key, alive=ctx.alive(),
                              neighbours=nbrs, counters=ctx.counters)
+
+    def set_alive(self, ctx, alive) -> None:
+        """Population blocks changed the alive mask: update the context and the neighbours."""
+        ctx._alive = alive
+        ctx.builtins = self._builtins(ctx.state.replace(alive=alive), ctx.write_case)
+        if ctx.interactions is not None:  # positions of new particles; the list is rebuilt
+            ctx.interactions = self.interactions.after_assign(ctx.interactions, "r", ctx.fields,
+                                                              alive)
+
+    def value_of(self, ctx, name: str, target: str, expr, where: str):
+        """Evaluate ``expr`` as the new value of ``name`` (see :meth:`_value`)."""
+        return self._value(ctx, name, target, expr, where)
 
     def _value(self, ctx, name: str, target: str, expr, where: str):
         """Evaluate ``expr`` as the new value of ``name``: shape-checked, particle-broadcast."""

@@ -41,10 +41,11 @@ import numpy as np
 
 from sfl import Expression, parse
 
-from . import xla
+from . import population, xla
 from .errors import CapacityError, GradientError
 
 OVERFLOW_MESSAGE = "the neighbour list of the rollout overflowed"
+SLOTS_MESSAGE = "the particle slots ran out"
 
 
 def raise_on_overflow(flag, capacity: int) -> None:
@@ -78,13 +79,19 @@ def _float_leaves_stop(state):
                                                              jnp.floating) else x, state)
 
 
+def raise_out_of_slots(needed, capacity: int) -> None:
+    """Host side of the rollout's particle-slot check."""
+    if int(needed) > capacity:
+        raise CapacityError(population.slots_message("a rollout", capacity, int(needed)))
+
+
 @contextlib.contextmanager
 def overflow_as_capacity_error():
     """Turn the overflow check's error from inside compiled code back into a CapacityError."""
     try:
         yield
     except jax.errors.JaxRuntimeError as err:
-        found = re.search(f"{OVERFLOW_MESSAGE}[^\n]*", str(err))
+        found = re.search(f"({OVERFLOW_MESSAGE}|{SLOTS_MESSAGE})[^\n]*", str(err))
         if found is None:
             raise
         raise CapacityError(found.group(0)) from None
@@ -189,7 +196,11 @@ class Rollout:
                 ys = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), ys, tail)
         else:
             state, ys = jax.lax.scan(block, state, None, length=self.records)
-        if state.neighbours is not None:  # every evaluation checks the list (module doc)
+        # every evaluation checks the particle slots and the neighbour list (module doc)
+        if population.NEEDED in state.counters:
+            check = functools.partial(raise_out_of_slots, capacity=prog.plan.capacity)
+            jax.debug.callback(check, state.counters[population.NEEDED])
+        if state.neighbours is not None:
             check = functools.partial(raise_on_overflow, capacity=state.neighbours.capacity)
             jax.debug.callback(check, state.neighbours.did_overflow)
         return ys, state

@@ -6,6 +6,7 @@ Per frame the host does exactly one round trip: run the jitted frame, read its f
 
 from __future__ import annotations
 
+import math
 import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import xla
+from . import population, xla
 from .errors import CapacityError, DivergenceError, ResumeError
 from .frames import FrameRunner, fixed_steps, output_times
 from .output import (H5_NAME, H5Store, SeriesWriter, key_from_array, key_to_array,
@@ -24,6 +25,7 @@ from .state import State
 
 
 MAX_REALLOCATIONS = 8
+GROWTH = 1.5  # particle slots grow at least this much when a frame runs out of them
 
 
 @dataclass
@@ -110,7 +112,7 @@ class Runner:
         fields = _host(self.program.all_fields(self.params, state))
         printed = {f.name for f in self.plan.fields if f.printable}
         out = {k: v for k, v in fields.items() if k in printed}
-        for name in ("r", "periodic_jump"):
+        for name in ("r", "periodic_jump", "id", "gid"):
             if name in fields:
                 out[name] = fields[name]
         return out
@@ -127,7 +129,7 @@ class Runner:
         if self.vtk and self.plan.n:
             vtk_fields = {"id": np.arange(self.plan.n, dtype=float),
                           "gid": np.asarray(self.scene.setup.gid, dtype=float),
-                          **{k: v for k, v in fields.items() if k != "r"}}
+                          **{k: v for k, v in fields.items() if k != "r"}}  # carried ids win
             write_vtk(self._vtk_name(index), fields["r"], vtk_fields,
                       binary=self.plan.output_format == "binary", alive=alive)
         if self.hdf5:
@@ -168,7 +170,8 @@ class Runner:
             from . import __version__
             self.store.write_header(
                 scene_attrs(self.scene.case, plan, self.scene.setup, plan.dtype, __version__),
-                np.arange(plan.n) if plan.n else None, self.scene.setup.gid)
+                np.arange(plan.n) if plan.n and not plan.population else None,
+                self.scene.setup.gid)
         self.series = SeriesWriter(self.out_dir, [o.file for o in plan.outputs])
         return self._initial_state(), plan.file_start
 
@@ -256,7 +259,7 @@ class Runner:
 
     def run(self, resume: bool = False, max_frames: int | None = None) -> RunResult:
         """Run to ``simulated_time`` (or ``max_frames`` frames), writing every frame."""
-        plan, prog = self.plan, self.program
+        plan = self.plan
         started = wallclock.perf_counter()
         state, index = self._open(resume)
         t = float(state.time)
@@ -274,15 +277,18 @@ class Runner:
                 tick = wallclock.perf_counter()
                 res = runner.run_frame(self.params, state, t, t_end)
                 retries = 0
-                while res.overflow:
+                while res.overflow or self._out_of_slots(res):  # redo the frame with more room
                     retries += 1
                     if retries > MAX_REALLOCATIONS:
                         raise CapacityError(
-                            f"the neighbour list overflowed {MAX_REALLOCATIONS} times in the frame "
-                            f"ending at t = {t_end:g}; particles are clumping, which usually "
-                            "means the scene is unstable")
-                    state = prog.interactions.reallocate(state, prog.all_fields(self.params,
-                                                                               state))
+                            f"the neighbour list or the particle slots overflowed "
+                            f"{MAX_REALLOCATIONS} times in the frame ending at t = {t_end:g}; "
+                            "particles are clumping, which usually means the scene is unstable")
+                    if self._out_of_slots(res):
+                        state = self._grow(state, population.capacity_needed(res.state))
+                    else:
+                        state = self.program.interactions.reallocate(
+                            state, self.program.all_fields(self.params, state))
                     runner = self._frame_runner(t, [x for x in times if x >= t_end])
                     res = runner.run_frame(self.params, state, t, t_end)
                 if not res.finite:
@@ -321,6 +327,18 @@ class Runner:
         result.unconverged = {k: v for k, v in unconverged_counts(state).items() if v}
         result.seconds = wallclock.perf_counter() - started
         return result
+
+    def _out_of_slots(self, res) -> bool:
+        """Did some step of the frame need more particle slots than there are?"""
+        needed = population.capacity_needed(res.state)
+        return needed is not None and needed > self.plan.capacity
+
+    def _grow(self, state: State, needed: int) -> State:
+        """Continue with more particle slots: a recompiled scene, and the state moved over."""
+        capacity = max(needed, math.ceil(self.plan.capacity * GROWTH))
+        self.scene = self.scene.with_capacity(capacity)
+        self.program, self.plan = self.scene.program, self.scene.plan
+        return self.program.adopt(state, self.params)
 
     def _diverged(self, start: State, t_start: float, t_end: float, res) -> None:
         found = self.diagnose(start, t_start, t_end)

@@ -131,7 +131,8 @@ def _hot_start(case: Case, plan: Plan, setup: Setup) -> tuple[Plan, Setup, dict,
     gid = np.asarray(data.get("gid", np.zeros(len(r))))
     if case.grids:
         notes.append("hot start: the grid blocks are not used (particles come from the file)")
-    plan = replace(plan, n=len(r), notes=plan.notes + tuple(notes))
+    capacity = max(plan.capacity - plan.n + len(r), len(r)) if plan.population else len(r)
+    plan = replace(plan, n=len(r), capacity=capacity, notes=plan.notes + tuple(notes))
     setup.positions, setup.gid = values["r"], gid
     return plan, setup, values, t0, notes
 
@@ -144,12 +145,13 @@ class Scene:
     """
 
     def __init__(self, case: Case, precision: str = "double", registry: Registry | None = None,
-                 interactions_factory=None):
+                 interactions_factory=None, capacity: int | None = None):
         self.case = case
         self.precision = precision
         self.registry = registry or default_registry()
+        self._factory = interactions_factory
         dtype = set_precision(precision)
-        plan, setup = make_plan(case, self.registry, dtype)
+        plan, setup = make_plan(case, self.registry, dtype, capacity)
         initial_values, t0 = {}, 0.0
         if case.initial_condition is not None:
             plan, setup, initial_values, t0, _ = _hot_start(case, plan, setup)
@@ -177,6 +179,10 @@ class Scene:
             raise self.case.parameters["run_simulation"].at.error(
                 f"run_simulation must be one value (true or false), but this gives {what}",
                 hint="reduce it over the particles with fmin, fmax, fsum or fmean")
+
+    def with_capacity(self, capacity: int) -> "Scene":
+        """The same scene with ``capacity`` particle slots (compiled anew)."""
+        return Scene(self.case, self.precision, self.registry, self._factory, capacity)
 
     # --- pure functions ---------------------------------------------------------------------
     def step(self, params: dict[str, Any], state: State) -> State:

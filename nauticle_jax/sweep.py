@@ -28,7 +28,7 @@ import numpy as np
 from sfl import parse
 from sfl.errors import did_you_mean
 
-from . import xla
+from . import population, xla
 from .errors import CapacityError, CaseError, StaticParameterError
 from .frames import FrameRunner, output_times
 from .state import State
@@ -316,6 +316,10 @@ class _BatchRunner:
         t = 0.0
         for t_end in self.times:
             states, finite, overflow = frame_fn(params, states, t, t_end)
+            needed = states.counters.get(population.NEEDED)
+            if needed is not None and int(np.max(_gather(needed))) > self.plan.capacity:
+                raise CapacityError(population.slots_message(
+                    "a sweep", self.plan.capacity, int(np.max(_gather(needed)))))
             if bool(np.any(np.asarray(overflow))):
                 raise CapacityError(
                     "a neighbour list overflowed during the sweep; sweeps of moving particles "
