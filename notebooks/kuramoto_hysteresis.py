@@ -207,6 +207,44 @@ for q, res in results.items():
                        pointwise=float(np.abs(r2 - r1).max()))
 
 # %% [markdown]
+# ## Both q on the large-q hysteresis window
+#
+# The small-q claim where hysteresis would show: on the K values of the q = 0.46 window
+# (IC 2 locked, IC 1 not, in unit steps of K), the mean of R-bar(IC 2) - R-bar(IC 1) is
+# above `HYST_MIN` = 0.1 at q = 0.46 (IC 2 stays on the locked branch, IC 1 does not) and
+# below `WINDOW_TOL` = 0.05 in magnitude at q = 0.14 (both initial conditions end on the
+# same partially locked states). Full size: 0.23 and -0.01 (window K = 12..15). The quick
+# grid (step 2) has only three points in the window, so quick mode sweeps both scenes again
+# across it with unit step (one more sweep per q, two runs per K, a few seconds): 0.20 and
+# -0.01 (window K = 12..16); with dt changed by +-5 % they stay at 0.18-0.20 and within
+# 0.02 of 0. Pointwise, single K values at q = 0.14 differ by up to 0.2 just below the
+# window (K = 10 in quick mode), hence the mean.
+
+# %%
+HYST_MIN = 0.1
+WINDOW_TOL = 0.05
+
+win = analysis[0.46]["window"]
+k_win = np.arange(win.min(), win.max() + 1e-9, 1.0) if len(win) else np.array([])
+for q, path in SCENES.items():
+    a = analysis[q]
+    if len(k_win) == 0:
+        a["window_diff"], a["window_each"] = np.nan, np.array([])
+        continue
+    if QUICK:
+        res = nj.sweep(nj.load(ROOT / path, overrides=OVERRIDES), {"K": k_win, "ic": [1, 2]},
+                       outputs=["Rbar", "R"])
+        assert not res.diverged.any(), f"q = {q}: a window run diverged"
+        c = curves(res)
+        each = c[2][1] - c[1][1]
+    else:
+        sel = np.isin(a["k"], k_win)
+        each = (a["r2"] - a["r1"])[sel]
+    a["window_diff"], a["window_each"] = float(each.mean()), each
+    print(f"q = {q}: R-bar(IC 2) - R-bar(IC 1) at K = {', '.join(f'{k:g}' for k in k_win)}: "
+          f"{' '.join(f'{d:+.3f}' for d in each)}, mean {a['window_diff']:+.3f}")
+
+# %% [markdown]
 # ## Table of the critical couplings
 
 # %%
@@ -280,8 +318,10 @@ print(f"figure: {figure}")
 # IC 2 curves agree (|D| < AGREE_TOL). K_C1 < K_C3 < K_C2 orders the large-q loop.
 #
 # Quick mode (N = 100, t = 150, K step 2) still shows the large-q loop and the dip, and the
-# small-q system never locks from either initial condition; the small-q IC difference is
-# noisier at N = 100 and is not asserted there.
+# small-q system never locks from either initial condition. On the large-q hysteresis
+# window the two ICs differ at q = 0.46 and agree at q = 0.14 (checked in both modes); the
+# small-q IC difference over the whole grid is noisier at N = 100 and is asserted at full
+# size only.
 
 # %%
 big, small = analysis[0.46], analysis[0.14]
@@ -308,6 +348,10 @@ check(drop > DIP_MIN, f"q = 0.46: IC 1 dips before K_C2: R-bar {rmax:.3f} at K =
       f"falls to {rmax - drop:.3f} at K = {kmin:g} (drop {drop:.3f} > {DIP_MIN})")
 check(len(small["window"]) == 0, "q = 0.14: no K where IC 2 is locked and IC 1 is not "
       f"(K_C2 = {fmt(small['kc2'])}, K_C3 = {fmt(small['kc3'])})")
+check(big["window_diff"] > HYST_MIN, f"q = 0.46: on its hysteresis window IC 2 - IC 1 = "
+      f"{big['window_diff']:.3f} on average > {HYST_MIN}")
+check(abs(small["window_diff"]) < WINDOW_TOL, f"q = 0.14: on the q = 0.46 window IC 1 and "
+      f"IC 2 agree, mean difference {small['window_diff']:.3f}, |.| < {WINDOW_TOL}")
 if not QUICK:
     check(small["d_max"] < AGREE_TOL, f"q = 0.14: IC 1 and IC 2 agree, max |D| = "
           f"{small['d_max']:.3f} (at K = {small['k_d_max']:g}) < {AGREE_TOL}")

@@ -5,7 +5,6 @@ the fitted order. The scenes are the shipped cases, run through the public API.
 """
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -83,14 +82,48 @@ def test_velocity_verlet_is_second_order_in_position():
     assert 1.95 < fitted_order(dts, errors) < 2.05
 
 
-@pytest.mark.parametrize("precision,tol", [("single", 1e-4), ("double", 1e-12)])
-def test_float32_and_float64_agree(precision, tol):
-    ref = final_error("damped_oscillators.yaml", 0.005, "x", "x_exact")
-    got = final_error("damped_oscillators.yaml", 0.005, "x", "x_exact", precision=precision)
-    assert got == pytest.approx(ref, abs=tol)
-    scene = nj.load(f"{CASES}/damped_oscillators.yaml", precision=precision)
-    want = jnp.float32 if precision == "single" else jnp.float64
-    assert all(v.dtype == want for v in scene.state.fields.values())
+def midpoint_reference(w, zeta, dt, n_steps):
+    """NumPy float64 explicit midpoint for x'' = -w^2 x - 2 zeta w x', x(0) = 1, x'(0) = 0."""
+    x, v = np.ones_like(w), np.zeros_like(w)
+    for _ in range(n_steps):
+        a = -w**2 * x - 2 * zeta * w * v
+        x_half, v_half = x + v * dt / 2, v + a * dt / 2
+        a_half = -w**2 * x_half - 2 * zeta * w * v_half
+        x, v = x + v_half * dt, v + a_half * dt
+    return x
+
+
+@pytest.mark.parametrize("precision,dtype", [("single", np.float32), ("double", np.float64)])
+def test_float32_and_float64_match_a_numpy_reference(precision, dtype):
+    """Each precision against the same scheme in NumPy float64 (damped_oscillators.yaml).
+
+    Tolerance: n_steps machine epsilons of the precision (one rounding per step, accumulated
+    linearly, |x| <= 1): 200 eps = 2.4e-5 in float32, 4.4e-14 in float64; both observed ~60x
+    below. The float64 reference takes w and zeta from a float64 load of the scene.
+    """
+    dt, t_end = 0.005, 1.0
+    n_steps = round(t_end / dt)
+    overrides = {"dt": dt, "simulated_time": t_end, "print_interval": t_end}
+    base = nj.load(f"{CASES}/damped_oscillators.yaml", precision="double", overrides=overrides)
+    w = np.asarray(base.fields(base.state)["w"])
+    zeta = float(base.evaluate_global("zeta", base.state))
+    want = midpoint_reference(w, zeta, dt, n_steps)
+    # the reference is the scheme, not the solution: its midpoint phase error, about
+    # n (w dt)^3/6 = 0.025 rad at the fastest oscillator (amplitude ~0.16), stays in it
+    wd = w * np.sqrt(1 - zeta**2)
+    analytic = np.exp(-zeta * w * t_end) * (np.cos(wd * t_end)
+                                            + zeta * w / wd * np.sin(wd * t_end))
+    assert 1e-3 < np.max(np.abs(want - analytic)) < 5e-3
+
+    scene = nj.load(f"{CASES}/damped_oscillators.yaml", precision=precision,
+                    overrides=overrides)
+    assert all(v.dtype == dtype for v in scene.state.fields.values())
+    result = scene.run()
+    assert float(result.state.time) == t_end
+    got = np.asarray(scene.fields(result.state)["x"])
+    assert got.dtype == dtype
+    np.testing.assert_allclose(got.astype(np.float64), want, rtol=0,
+                               atol=n_steps * np.finfo(dtype).eps)
 
 
 def _rk_errors(scheme, dts):

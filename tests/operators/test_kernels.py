@@ -90,9 +90,47 @@ def test_zero_at_and_beyond_support(k):
     assert np.all(np.asarray(k.derivative(r, R)) == 0.0)
     grads = jax.vmap(jax.grad(k.value), in_axes=(0, None))(r, R)
     assert np.all(np.asarray(grads) == 0.0)
-    # Just inside the support the kernel is still there (strict r < R).
-    assert float(k.value(R * (1 - 1e-9), R)) >= 0.0
+    # Just inside the support the kernel is still there (strict r < R): even the smoothest,
+    # Wendland's (1 - q/2)^4 ~ 1e-36 of its peak, is a positive float64.
+    assert float(k.value(R * (1 - 1e-9), R)) > 0.0
     assert float(k.value(0.5 * R, R)) > 0.0
+
+
+def closed_form(family, dim, r, R):
+    """W(r, R) for r < R from the textbook formulas (table of operators/kernels.py)."""
+    pi, h = math.pi, R / 2
+    if family == "tophat":                      # 1 / volume of the support
+        return {1: 1 / (2 * R), 2: 1 / (pi * R**2), 3: 3 / (4 * pi * R**3)}[dim]
+    if family == "linear":
+        return {1: 1 / R, 2: 3 / (pi * R**2), 3: 3 / (pi * R**3)}[dim] * (1 - r / R)
+    if family == "gaussian":                    # truncated at 3 sigma, integral 1
+        s = R / 3
+        mass = {1: math.sqrt(pi) * s * math.erf(3), 2: pi * s**2 * (1 - math.exp(-9)),
+                3: pi**1.5 * s**3 * (math.erf(3) - 6 / math.sqrt(pi) * math.exp(-9))}[dim]
+        return math.exp(-((r / s) ** 2)) / mass
+    q = r / h
+    if family == "quadratic":                   # Johnson et al., expanded form
+        return {1: 1 / h, 2: 2 / (pi * h**2), 3: 5 / (4 * pi * h**3)}[dim] * (
+            3 / 16 * q**2 - 3 / 4 * q + 3 / 4)
+    if family == "cubic":                       # M4 spline
+        f = 1 - 1.5 * q**2 + 0.75 * q**3 if q < 1 else 0.25 * (2 - q) ** 3
+        return {1: 2 / (3 * h), 2: 10 / (7 * pi * h**2), 3: 1 / (pi * h**3)}[dim] * f
+    if family == "wendland":                    # Wendland C2
+        return {1: 3 / (4 * h), 2: 7 / (4 * pi * h**2), 3: 21 / (16 * pi * h**3)}[dim] * (
+            (1 - q / 2) ** 4 * (2 * q + 1))
+    raise KeyError(family)
+
+
+@all_kernels
+@pytest.mark.parametrize("R", [0.37, 2.5])
+def test_values_match_closed_form(k, R):
+    # r / R on both pieces of the cubic and towards the support edge. rtol 1e-12: round-off
+    # is ~1e-15 except for the expanded quadratic at r/R = 0.97, where terms of ~1.5 cancel
+    # to ~7e-4 (a factor 2e3 over float64's 1.1e-16: ~2e-13)
+    x = np.array([0.0, 0.1, 0.3, 0.45, 0.55, 0.7, 0.9, 0.97])
+    got = np.asarray(k.value(jnp.asarray(x * R), R))
+    want = np.array([closed_form(k.family, k.dim, xi * R, R) for xi in x])
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=0)
 
 
 @all_kernels

@@ -19,6 +19,7 @@ import pytest
 
 import operators
 import sfl
+from operators.requirements import pair_requirements
 
 REG = operators.REGISTRY
 ALL_SHAPES = [(), (2,), (3,), (1, 3), (2, 2), (3, 3), (2, 3)]  # scalar, vectors, row, matrices
@@ -74,13 +75,21 @@ def random_orthogonal(rng, n):
 
 
 def symmetric(rng, shape, positive=False):
-    """A symmetric matrix with well separated eigenvalues (|lambda| distinct too)."""
+    """A well-conditioned symmetric matrix for the eigen-functions.
+
+    Eigenvalues 3.1, (-)1.7, 0.6 (+-10 %): |lambda| distinct, gaps >= 0.87, so float32
+    eigenpairs are good to a few eps ||M|| / gap ~ 1e-6. Eigenvector column sums are kept
+    >= 0.05 in magnitude, so that eigsys's sign convention (column sum >= 0) is not decided
+    by round-off.
+    """
     if shape == ():
         return rnd(rng, (), 0.5, 3.0) if positive else rnd_nz(rng, (), 0.5, 3.0)
     n = shape[0]
     base = np.array([3.1, 1.7, 0.6][:n]) if positive else np.array([3.1, -1.7, 0.6][:n])
     lam = base * rng.uniform(0.9, 1.1, size=n)
     q = random_orthogonal(rng, n)
+    while np.abs(q.sum(axis=0)).min() < 0.05:
+        q = random_orthogonal(rng, n)
     m = (q * lam) @ q.T
     return 0.5 * (m + m.T)
 
@@ -327,13 +336,11 @@ def logm_ref(m):
     return canonical((u * np.log(lam)) @ u.T)
 
 
-EIG_ATOL = {np.float64: 1e-10, np.float32: 1e-4}
-
-
 def eig_cases(text, ref, positive=False):
+    """The default tolerances (float32: rtol = atol = 1e-5): the inputs are conditioned so
+    that the worst error over 20000 float32 draws is 3e-6 (eigval, 3 x 3)."""
     def make(rng):
-        return [Case(text, {"m": symmetric(rng, s, positive)}, ref, tol=1e3,
-                     atol=EIG_ATOL) for s in SQUARE]
+        return [Case(text, {"m": symmetric(rng, s, positive)}, ref) for s in SQUARE]
     return make
 
 
@@ -431,13 +438,10 @@ CASES: dict[str, Callable] = {
 # names with their own tests below (randomness, reductions over particles, history)
 SPECIAL = {"rand", "urand", "nrand", "lnrand", "fsum", "fmean", "fmin", "fmax",
            "corrector", "verlet_v"}
-REGISTERED = sorted((set(REG.functions) | set(REG.operators))
-                    - {n for n, spec in REG.functions.items() if spec.needs_neighbours})
-
-
-# operators that sum over neighbours need a particle scene: tests/operators/test_sph.py
-# compares every one of them with a brute-force NumPy implementation
-NEIGHBOUR_OPERATORS = {n for n, spec in REG.functions.items() if spec.needs_neighbours}
+# operators that sum over neighbours need a particle scene: tests/operators/test_sph_oracle.py
+# and test_laws_oracle.py compare every one of them with a brute-force NumPy implementation
+NEIGHBOUR_OPERATORS = {n for n, spec in REG.functions.items() if pair_requirements(spec)}
+REGISTERED = sorted((set(REG.functions) | set(REG.operators)) - NEIGHBOUR_OPERATORS)
 
 
 def test_every_registered_name_is_tested():
@@ -506,7 +510,7 @@ def test_qr_properties(n, dtype):
 @pytest.mark.parametrize("n", [2, 3])
 def test_eigen_properties(n, dtype):
     rng = np.random.default_rng(10 + n)
-    tol = 1e-10 if dtype == np.float64 else 1e-4
+    tol = 1e-10 if dtype == np.float64 else 1e-5    # float32: worst seen 9e-7 (300 draws)
     for _ in range(4):
         m = symmetric(rng, (n, n))
         u = run("eigsys(m)", dtype, m=m).astype(np.float64)
@@ -526,7 +530,7 @@ def test_eigen_properties(n, dtype):
 @pytest.mark.parametrize("n", [2, 3])
 def test_logm_inverts_expm(n, dtype):
     rng = np.random.default_rng(20 + n)
-    tol = 1e-11 if dtype == np.float64 else 1e-4
+    tol = 1e-11 if dtype == np.float64 else 1e-5    # float32: worst seen 3e-6 (300 draws)
     for _ in range(4):
         m = symmetric(rng, (n, n), positive=True)
         log_m = run("logm(m)", dtype, m=m).astype(np.float64)
@@ -534,6 +538,21 @@ def test_logm_inverts_expm(n, dtype):
         lam, u = np.linalg.eigh(log_m)  # expm of a symmetric matrix through its eigensystem
         np.testing.assert_allclose((u * np.exp(lam)) @ u.T, m, rtol=tol, atol=tol)
         np.testing.assert_allclose(np.trace(log_m), np.log(np.linalg.det(m)), rtol=tol)
+
+
+@pytest.mark.parametrize("name", ["eigsys", "eigval", "logm"])
+@pytest.mark.parametrize("n", [2, 3])
+def test_eigen_float32_tolerance_holds_over_many_draws(name, n):
+    """The float32 tolerance of the eigen-functions (rtol = atol = 1e-5) on 2000 fresh draws,
+    evaluated per particle in one call; the worst seen is ~0.1 of it."""
+    rng = np.random.default_rng(1000 + 10 * n + len(name))
+    ref = {"eigsys": eigsys_ref, "eigval": eigval_ref, "logm": logm_ref}[name]
+    ms = np.stack([symmetric(rng, (n, n), positive=name == "logm") for _ in range(2000)])
+    out = np.asarray(sfl.evaluate(f"{name}(m)", dtype=np.float32, particles={"m": ms}))
+    assert out.dtype == np.float32 and out.shape == ms.shape
+    want = np.stack([ref(m) for m in ms.astype(np.float32).astype(np.float64)])
+    rtol, atol = TOL[np.float32]
+    np.testing.assert_allclose(out.astype(np.float64), want, rtol=rtol, atol=atol)
 
 
 def test_inverse_times_matrix_is_identity():
