@@ -25,6 +25,14 @@ def describe_plan(scene) -> str:
     else:
         lines.append("  particles: none (variables only)")
     lines.append(f"  precision: {plan.dtype}")
+    if plan.population:
+        from .plan import EmitterPlan, SinkPlan
+
+        blocks = [f"sink where {b.condition}" if isinstance(b, SinkPlan) else
+                  f"emitter of {b.count} particles when {b.condition}"
+                  for b in plan.schedule if isinstance(b, (SinkPlan, EmitterPlan))]
+        lines.append(f"  particles come and go: {plan.capacity} slots (alive mask, carried "
+                     f"id and gid); at the start of every step: {_list(blocks)}")
     frames = output_times(plan.simulated_time, plan.print_interval)
     if plan.dt_mode == "fixed":
         lines.append(f"  time step: fixed dt = {plan.dt:g} (lax.scan of a known step count; "
@@ -73,11 +81,11 @@ def describe_plan(scene) -> str:
         lines.append(f"  series '{o.file}': time {o.time}, data {o.data}, when {o.condition}")
     lines.append("  equations (every step" + (", after the integration" if plan.integrate else "")
                  + "):")
-    from .plan import IntegratePlan, IteratePlan
+    from .plan import EquationPlan, IteratePlan
 
     i = 0
     for block in plan.schedule:
-        if isinstance(block, IntegratePlan):
+        if not isinstance(block, (EquationPlan, IteratePlan)):
             continue
         body, indent = (block.body, "      ") if isinstance(block, IteratePlan) else \
             ((block,), "    ")

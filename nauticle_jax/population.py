@@ -95,7 +95,7 @@ def sink(program, ctx, block) -> None:
                             f"{describe_shape(val.tshape)}", expr.text, expr.root.span[0],
                             expr.root.span[1], where=block.where)
     remove = (jnp.asarray(ctx.per_particle_data(val)).reshape(ctx.n) != 0) & ctx.alive()
-    ctx.fields["id"] = jnp.where(remove, jnp.asarray(-1, ctx.fields["id"].dtype), ctx.fields["id"])
+    ctx.fields["id"] = jnp.where(remove, -1, ctx.fields["id"])
     program.set_alive(ctx, ctx.alive() & ~remove)
 
 

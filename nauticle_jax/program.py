@@ -401,6 +401,8 @@ class Program:
                 ctx.fields["periodic_jump"] = ctx.fields["periodic_jump"] + jumps
             ctx._alive = alive
             ctx.builtins = self._builtins(ctx.state.replace(alive=alive), ctx.write_case)
+            if "id" in ctx.fields and alive is not None:  # slots freed by a cutoff wall
+                ctx.fields["id"] = jnp.where(alive, ctx.fields["id"], -1)
         if per_particle:
             ctx.fields[name] = new
         else:

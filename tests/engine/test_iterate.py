@@ -117,3 +117,13 @@ def test_bad_iterate_blocks_are_reported(old, new, message):
     with pytest.raises((CaseError, SFLError), match=re.escape(message)):
         scene = scene_from(text)
         scene.check()
+
+
+def test_newton_in_float32_converges_to_float32_round_off():
+    case = apply_overrides(case_from_text(NEWTON), {"tol": 1e-6})
+    scene = Scene(case, "single")
+    state = jax.jit(scene.step)(scene.params, scene.state)
+    x, a = roots(scene, state)
+    assert x.dtype == np.float32
+    np.testing.assert_allclose(x, np.sqrt(a.astype(np.float64)), rtol=4e-7)
+    assert int(state.counters["unconverged:root"]) == 0

@@ -194,3 +194,27 @@ def test_bad_population_blocks_are_reported(old, new, message):
     assert text != RAIN
     with pytest.raises((CaseError, SFLError), match=re.escape(message)):
         scene_from(text).check()
+
+
+def test_plan_and_run_commands_on_a_scene_whose_particles_come_and_go(tmp_path, capsys):
+    from nauticle_jax.cli import main
+
+    path = tmp_path / "rain.yaml"
+    path.write_text(RAIN.replace("maximum: 8|8}", "maximum: 8|8, " + BOX))
+    assert main(["plan", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "particles come and go: 11 slots" in out
+    assert "emitter of 2 particles when lt(T, T_emit)" in out
+    assert main(["run", str(path), "-o", str(tmp_path / "out"), "--quiet"]) == 0
+    assert len(list((tmp_path / "out").glob("step_*.vtk"))) == 5
+
+
+def test_float32_runs_come_and_go_like_float64():
+    single = Scene(apply_overrides(case_from_text(
+        RAIN.replace("maximum: 8|8}", "maximum: 8|8, " + BOX)), None), "single",
+        capacity=64).run().state
+    double = scene_from(capacity=64).run().state
+    assert single.fields["r"].dtype == np.float32
+    np.testing.assert_array_equal(living(single, "id"), living(double, "id"))
+    np.testing.assert_allclose(living(single, "r"), living(double, "r"), atol=1e-5)
+    np.testing.assert_allclose(living(single, "w"), living(double, "w"), rtol=1e-5)
