@@ -16,9 +16,13 @@ def machine() -> dict:
     """What the numbers were measured on."""
     import jax
 
-    return {"platform": platform.platform(), "python": platform.python_version(),
-            "jax": jax.__version__, "cpus": os.cpu_count(),
-            "devices": [str(d) for d in jax.devices()]}
+    return {
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "jax": jax.__version__,
+        "cpus": os.cpu_count(),
+        "devices": [str(d) for d in jax.devices()],
+    }
 
 
 def median_time(fn, repeats: int = 5) -> tuple[float, list[float]]:

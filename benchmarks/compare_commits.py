@@ -21,17 +21,28 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import save  # noqa: E402
+from common import save
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def throughput(tree: Path, name: str, args) -> list[dict]:
     """One run of tgv_throughput.py with ``tree``'s code; its result rows."""
-    script = ROOT / "benchmarks" / "tgv_throughput.py"   # the same measurement for both
-    cmd = [sys.executable, str(script), "--scene", str(ROOT / "cases" / "taylor_green.yaml"),
-           "--n", *map(str, args.n), "--precision", *args.precision,
-           "--repeats", str(args.repeats), "--name", name]
+    script = ROOT / "benchmarks" / "tgv_throughput.py"  # the same measurement for both
+    cmd = [
+        sys.executable,
+        str(script),
+        "--scene",
+        str(ROOT / "cases" / "taylor_green.yaml"),
+        "--n",
+        *map(str, args.n),
+        "--precision",
+        *args.precision,
+        "--repeats",
+        str(args.repeats),
+        "--name",
+        name,
+    ]
     env = dict(os.environ, PYTHONPATH=str(tree))
     out = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True, check=True)
     print(out.stdout.strip(), flush=True)
@@ -46,15 +57,29 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    base_rev = subprocess.run(["git", "rev-parse", "--short", args.base], cwd=ROOT,
-                              capture_output=True, text=True, check=True).stdout.strip()
-    head_rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
-                              capture_output=True, text=True, check=True).stdout.strip()
+    base_rev = subprocess.run(
+        ["git", "rev-parse", "--short", args.base],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    head_rev = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     samples: dict[tuple, dict[str, list[float]]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp) / "base"
-        subprocess.run(["git", "worktree", "add", "--detach", str(base), base_rev], cwd=ROOT,
-                       check=True, capture_output=True)
+        subprocess.run(
+            ["git", "worktree", "add", "--detach", str(base), base_rev],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+        )
         try:
             for k in range(args.rounds):
                 for label, tree in (("base", base), ("head", ROOT)):
@@ -63,18 +88,33 @@ def main() -> None:
                     for row in throughput(tree, f"compare_{label}", args):
                         key = (row["L/dx"], row["precision"])
                         samples.setdefault(key, {"base": [], "head": []})[label].append(
-                            row["microseconds_per_particle_step"])
+                            row["microseconds_per_particle_step"]
+                        )
         finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT,
-                           check=False, capture_output=True)
+            subprocess.run(
+                ["git", "worktree", "remove", "--force", str(base)],
+                cwd=ROOT,
+                check=False,
+                capture_output=True,
+            )
     rows = []
-    print(f"\nTaylor-Green (cases/taylor_green.yaml), median of {args.rounds} alternating runs, "
-          f"us/particle-step: base {base_rev}, head {head_rev} + working tree")
+    print(
+        f"\nTaylor-Green (cases/taylor_green.yaml), median of {args.rounds} alternating runs, "
+        f"us/particle-step: base {base_rev}, head {head_rev} + working tree"
+    )
     for (n, precision), s in sorted(samples.items()):
         b, h = statistics.median(s["base"]), statistics.median(s["head"])
-        rows.append({"L/dx": n, "precision": precision, "base_us": b, "head_us": h,
-                     "ratio_head_over_base": h / b, "base_samples": s["base"],
-                     "head_samples": s["head"]})
+        rows.append(
+            {
+                "L/dx": n,
+                "precision": precision,
+                "base_us": b,
+                "head_us": h,
+                "ratio_head_over_base": h / b,
+                "base_samples": s["base"],
+                "head_samples": s["head"],
+            }
+        )
         print(f"  L/dx={n:4d} {precision:>6}: base {b:.3f}  head {h:.3f}  ratio {h / b:.3f}")
     print(f"saved {save('compare_commits', {'base': base_rev, 'head': head_rev, 'rows': rows})}")
 

@@ -41,23 +41,26 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import save  # noqa: E402
+from common import save
 
-import nauticle_jax as nj  # noqa: E402
-from nauticle_jax.frames import output_times  # noqa: E402
-from nauticle_jax.runner import Runner  # noqa: E402
+import nauticle_jax as nj
+from nauticle_jax.frames import output_times
+from nauticle_jax.runner import Runner
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "cases" / "kuramoto_q046.yaml"
-INCLUSIVE = 1e-6   # the engine counts neighbours (and evaluates W) up to Delta + 1e-6
+INCLUSIVE = 1e-6  # the engine counts neighbours (and evaluates W) up to Delta + 1e-6
 
 
 # --- the scene --------------------------------------------------------------------------------
 def overrides(steps: int, avg_steps: int, dt: float, ic: int) -> dict:
     """Run ``steps`` steps; Rbar averages R over the last ``avg_steps`` (the scene: 5000, 2000)."""
     t_end = steps * dt
-    return {"ic": ic, "simulated_time": repr(t_end),
-            "t_avg": repr(t_end - avg_steps * dt + 0.5 * dt)}
+    return {
+        "ic": ic,
+        "simulated_time": repr(t_end),
+        "t_avg": repr(t_end - avg_steps * dt + 0.5 * dt),
+    }
 
 
 def constant(scene, name: str) -> float:
@@ -80,17 +83,16 @@ def vmapped_reused(scene, ks: np.ndarray) -> tuple[float, float, np.ndarray]:
     """The sweep's own vmapped frame loop (nauticle_jax.sweep._BatchRunner) with its frame
     function compiled beforehand (one frame of every distinct length): (compile seconds,
     seconds of the whole run, Rbar)."""
-    from sfl import parse
-
     from nauticle_jax.frames import fixed_steps
     from nauticle_jax.sweep import _BatchRunner, _scene_with_leaves
+    from sfl import parse
 
     sc = _scene_with_leaves(scene, ["K"])
     times = output_times(sc.plan.simulated_time, sc.plan.print_interval)
     br = _BatchRunner(sc, {"Rbar": parse("Rbar")}, times)
     params = jax.tree_util.tree_map(jnp.asarray, br._params(ks.reshape(-1, 1), ["K"]))
     init = jax.jit(br._init)
-    frame_fn = br._frame_fn()          # holds the compiled frame(s) in its cache
+    frame_fn = br._frame_fn()  # holds the compiled frame(s) in its cache
 
     t0 = time.perf_counter()
     states0, seen, t = init(params), set(), 0.0
@@ -148,10 +150,17 @@ def summary(secs: list[float], runs: int) -> dict:
     measured = float(sum(secs))
     mean_rest = float(np.mean(secs[1:] if done > 1 else secs))
     total = secs[0] + mean_rest * (runs - 1) if done < runs else measured
-    return {"runs_measured": done, "runs": runs, "extrapolated": done < runs,
-            "measured_seconds": measured, "seconds": total, "first_run_seconds": secs[0],
-            "median_run_seconds": float(np.median(secs)),
-            "mean_later_run_seconds": mean_rest, "run_seconds": secs}
+    return {
+        "runs_measured": done,
+        "runs": runs,
+        "extrapolated": done < runs,
+        "measured_seconds": measured,
+        "seconds": total,
+        "first_run_seconds": secs[0],
+        "median_run_seconds": float(np.median(secs)),
+        "mean_later_run_seconds": mean_rest,
+        "run_seconds": secs,
+    }
 
 
 # --- (c) NumPy --------------------------------------------------------------------------------
@@ -182,7 +191,7 @@ class NumpyKuramoto:
 
     def rates(self, theta, omega, K):
         s, c = np.sin(theta), np.cos(theta)
-        ws, wc = self.W @ s, self.W @ c     # sin(tj - ti) = sin tj cos ti - cos tj sin ti
+        ws, wc = self.W @ s, self.W @ c  # sin(tj - ti) = sin tj cos ti - cos tj sin ti
         coupling = c * ws - s * wc
         return omega, (self.Omega - omega + K * coupling / self.wsum) / self.m
 
@@ -211,21 +220,41 @@ def main() -> None:
     ap.add_argument("--kmin", type=float, default=0.0)
     ap.add_argument("--kmax", type=float, default=24.0)
     ap.add_argument("--steps", type=int, default=5000, help="RK4 steps per run")
-    ap.add_argument("--avg-steps", type=int, default=None,
-                    help="Rbar averages R over the last this many steps (default: 2000, or "
-                         "40%% of --steps when that is fewer)")
+    ap.add_argument(
+        "--avg-steps",
+        type=int,
+        default=None,
+        help="Rbar averages R over the last this many steps (default: 2000, or "
+        "40%% of --steps when that is fewer)",
+    )
     ap.add_argument("--ic", type=int, default=1)
-    ap.add_argument("--load-runs", type=int, default=None,
-                    help="(b1) runs to make, the rest extrapolated (default: all)")
-    ap.add_argument("--rerun-runs", type=int, default=None,
-                    help="(b2) runs to make, the rest extrapolated (default: all)")
-    ap.add_argument("--numpy-runs", type=int, default=None,
-                    help="(c) runs to make, the rest extrapolated (default: all)")
+    ap.add_argument(
+        "--load-runs",
+        type=int,
+        default=None,
+        help="(b1) runs to make, the rest extrapolated (default: all)",
+    )
+    ap.add_argument(
+        "--rerun-runs",
+        type=int,
+        default=None,
+        help="(b2) runs to make, the rest extrapolated (default: all)",
+    )
+    ap.add_argument(
+        "--numpy-runs",
+        type=int,
+        default=None,
+        help="(c) runs to make, the rest extrapolated (default: all)",
+    )
     ap.add_argument("--no-repeat", action="store_true", help="skip the second nj.sweep call")
-    ap.add_argument("--perturb", type=float, default=1e-15,
-                    help="(c) is run again with the initial phases shifted by this much "
-                         "(times cos i): K values whose Rbar then moves by more than "
-                         "--regular-tol are chaotic, and no two codes agree there to round-off")
+    ap.add_argument(
+        "--perturb",
+        type=float,
+        default=1e-15,
+        help="(c) is run again with the initial phases shifted by this much "
+        "(times cos i): K values whose Rbar then moves by more than "
+        "--regular-tol are chaotic, and no two codes agree there to round-off",
+    )
     ap.add_argument("--regular-tol", type=float, default=1e-10)
     ap.add_argument("--no-sensitivity", action="store_true", help="skip the perturbed (c) runs")
     ap.add_argument("--name", default="kuramoto_sweep")
@@ -234,8 +263,14 @@ def main() -> None:
     runs = args.values
     ks = np.linspace(args.kmin, args.kmax, runs)
     avg = args.avg_steps if args.avg_steps is not None else min(2000, round(0.4 * args.steps))
-    counts = {key: runs if v is None else max(1, min(v, runs)) for key, v in
-              (("load", args.load_runs), ("rerun", args.rerun_runs), ("numpy", args.numpy_runs))}
+    counts = {
+        key: runs if v is None else max(1, min(v, runs))
+        for key, v in (
+            ("load", args.load_runs),
+            ("rerun", args.rerun_runs),
+            ("numpy", args.numpy_runs),
+        )
+    }
 
     # the scene once, timed apart: the first load also pays the process's JAX start-up
     t = time.perf_counter()
@@ -247,9 +282,12 @@ def main() -> None:
     if scene.plan.dt_mode != "fixed":
         raise SystemExit("the benchmark expects the scene's fixed dt")
     n_osc = scene.plan.n
-    print(f"Kuramoto sweep: {runs} K values on [{args.kmin:g}, {args.kmax:g}], ic = {args.ic}, "
-          f"N = {n_osc}, {args.steps} RK4 steps of dt = {dt:g}, Rbar over the last {avg}; "
-          f"devices {jax.devices()}", flush=True)
+    print(
+        f"Kuramoto sweep: {runs} K values on [{args.kmin:g}, {args.kmax:g}], ic = {args.ic}, "
+        f"N = {n_osc}, {args.steps} RK4 steps of dt = {dt:g}, Rbar over the last {avg}; "
+        f"devices {jax.devices()}",
+        flush=True,
+    )
     print(f"first loads (JAX start-up included): {first_load:.2f} s", flush=True)
 
     # (a) vmapped
@@ -257,19 +295,27 @@ def main() -> None:
     res = nj.sweep(scene, {"K": ks}, outputs=["Rbar"])
     sweep_s = time.perf_counter() - t
     rbar_a = np.asarray(res.outputs["Rbar"], dtype=float).reshape(-1)
-    print(f"(a)  nj.sweep, compile included:      {sweep_s:9.2f} s  ({res.chunks} chunk(s))",
-          flush=True)
+    print(
+        f"(a)  nj.sweep, compile included:      {sweep_s:9.2f} s  ({res.chunks} chunk(s))",
+        flush=True,
+    )
     sweep2_s = None
     if not args.no_repeat:
         t = time.perf_counter()
         res2 = nj.sweep(scene, {"K": ks}, outputs=["Rbar"])
         sweep2_s = time.perf_counter() - t
         rep_diff = float(np.max(np.abs(np.asarray(res2.outputs["Rbar"]).reshape(-1) - rbar_a)))
-        print(f"(a)  nj.sweep, second call:           {sweep2_s:9.2f} s  (compiled program reused; "
-              f"|dRbar| {rep_diff:.1e})", flush=True)
+        print(
+            f"(a)  nj.sweep, second call:           {sweep2_s:9.2f} s  (compiled program reused; "
+            f"|dRbar| {rep_diff:.1e})",
+            flush=True,
+        )
     reused_compile, reused_s, rbar_a2 = vmapped_reused(scene, ks)
-    print(f"(a') vmapped frames, compiled reused: {reused_s:9.2f} s  (compiled beforehand in "
-          f"{reused_compile:.2f} s)", flush=True)
+    print(
+        f"(a') vmapped frames, compiled reused: {reused_s:9.2f} s  (compiled beforehand in "
+        f"{reused_compile:.2f} s)",
+        flush=True,
+    )
 
     # (b1) load + run per value
     def load_and_run(k):
@@ -278,9 +324,12 @@ def main() -> None:
 
     rbar_b1, secs = timed_runs(load_and_run, ks, counts["load"])
     b1 = summary(secs, runs)
-    print(f"(b1) nj.load + scene.run() per value:  {b1['seconds']:9.2f} s  "
-          f"({b1['runs_measured']} runs{', extrapolated' if b1['extrapolated'] else ''}; "
-          f"{b1['median_run_seconds']:.2f} s median per run)", flush=True)
+    print(
+        f"(b1) nj.load + scene.run() per value:  {b1['seconds']:9.2f} s  "
+        f"({b1['runs_measured']} runs{', extrapolated' if b1['extrapolated'] else ''}; "
+        f"{b1['median_run_seconds']:.2f} s median per run)",
+        flush=True,
+    )
 
     # (b2) one scene, scene.run(params=...) per value
     def rerun(k):
@@ -288,9 +337,12 @@ def main() -> None:
 
     rbar_b2, secs = timed_runs(rerun, ks, counts["rerun"])
     b2 = summary(secs, runs)
-    print(f"(b2) scene.run(params=...) per value:  {b2['seconds']:9.2f} s  "
-          f"({b2['runs_measured']} runs{', extrapolated' if b2['extrapolated'] else ''}; "
-          f"{b2['median_run_seconds']:.2f} s median per run)", flush=True)
+    print(
+        f"(b2) scene.run(params=...) per value:  {b2['seconds']:9.2f} s  "
+        f"({b2['runs_measured']} runs{', extrapolated' if b2['extrapolated'] else ''}; "
+        f"{b2['median_run_seconds']:.2f} s median per run)",
+        flush=True,
+    )
 
     # (b3) one compiled frame function, frames looped per value
     loop = frame_loop(scene)
@@ -298,45 +350,66 @@ def main() -> None:
     b3 = summary(secs, runs)
     b3["seconds_without_compile"] = b3["mean_later_run_seconds"] * runs
     b3["compile_seconds"] = b3["first_run_seconds"] - b3["mean_later_run_seconds"]
-    print(f"(b3) one compiled frame, per value:    {b3['seconds']:9.2f} s  (first run "
-          f"{b3['first_run_seconds']:.2f} s, later {b3['mean_later_run_seconds']:.3f} s each; "
-          f"{b3['seconds_without_compile']:.2f} s without the compile)", flush=True)
-    run_s = b3["mean_later_run_seconds"]          # one run's execution, nothing else
+    print(
+        f"(b3) one compiled frame, per value:    {b3['seconds']:9.2f} s  (first run "
+        f"{b3['first_run_seconds']:.2f} s, later {b3['mean_later_run_seconds']:.3f} s each; "
+        f"{b3['seconds_without_compile']:.2f} s without the compile)",
+        flush=True,
+    )
+    run_s = b3["mean_later_run_seconds"]  # one run's execution, nothing else
     for part in (b1, b2):
         part["overhead_per_run_seconds"] = part["mean_later_run_seconds"] - run_s
-    print(f"     per-run overhead over (b3)'s execution: (b1) load + compile "
-          f"{b1['overhead_per_run_seconds']:.2f} s, (b2) compile "
-          f"{b2['overhead_per_run_seconds']:.2f} s", flush=True)
+    print(
+        f"     per-run overhead over (b3)'s execution: (b1) load + compile "
+        f"{b1['overhead_per_run_seconds']:.2f} s, (b2) compile "
+        f"{b2['overhead_per_run_seconds']:.2f} s",
+        flush=True,
+    )
 
     # (c) NumPy
-    model = NumpyKuramoto(int(constant(scene, "n")), constant(scene, "dx"),
-                          constant(scene, "Delta"), constant(scene, "m"),
-                          constant(scene, "Omega_M"), args.ic)
+    model = NumpyKuramoto(
+        int(constant(scene, "n")),
+        constant(scene, "dx"),
+        constant(scene, "Delta"),
+        constant(scene, "m"),
+        constant(scene, "Omega_M"),
+        args.ic,
+    )
     rbar_c, secs = timed_runs(lambda k: model.rbar(k, args.steps, avg, dt), ks, counts["numpy"])
     c = summary(secs, runs)
-    c["seconds"] = float(np.mean(secs)) * runs     # no compile: a plain mean per run
-    print(f"(c)  NumPy, one value after another:   {c['seconds']:9.2f} s  "
-          f"({c['runs_measured']} runs{', extrapolated' if c['extrapolated'] else ''}; "
-          f"{np.mean(secs):.3f} s per run)", flush=True)
+    c["seconds"] = float(np.mean(secs)) * runs  # no compile: a plain mean per run
+    print(
+        f"(c)  NumPy, one value after another:   {c['seconds']:9.2f} s  "
+        f"({c['runs_measured']} runs{', extrapolated' if c['extrapolated'] else ''}; "
+        f"{np.mean(secs):.3f} s per run)",
+        flush=True,
+    )
 
     # sensitivity of the model itself: (c) again from initial phases moved by ~1e-15
     sens = None
     if not args.no_sensitivity:
         t = time.perf_counter()
-        rbar_cp = np.array([model.rbar(float(k), args.steps, avg, dt, args.perturb)
-                            for k in ks[:counts["numpy"]]])
+        rbar_cp = np.array(
+            [model.rbar(float(k), args.steps, avg, dt, args.perturb) for k in ks[: counts["numpy"]]]
+        )
         sens = np.abs(rbar_cp - rbar_c)
-        print(f"(c)  again, phases moved by {args.perturb:g}: {time.perf_counter() - t:.2f} s; "
-              f"Rbar moves by up to {sens.max():.1e} ({int(np.sum(sens > args.regular_tol))} "
-              f"of {len(sens)} K values by more than {args.regular_tol:g}: chaotic)", flush=True)
-    regular = np.ones(runs, bool) if sens is None else np.concatenate(
-        [sens <= args.regular_tol, np.zeros(runs - len(sens), bool)])
+        print(
+            f"(c)  again, phases moved by {args.perturb:g}: {time.perf_counter() - t:.2f} s; "
+            f"Rbar moves by up to {sens.max():.1e} ({int(np.sum(sens > args.regular_tol))} "
+            f"of {len(sens)} K values by more than {args.regular_tol:g}: chaotic)",
+            flush=True,
+        )
+    regular = (
+        np.ones(runs, bool)
+        if sens is None
+        else np.concatenate([sens <= args.regular_tol, np.zeros(runs - len(sens), bool)])
+    )
 
     # agreement (over all K, and over the regular K where round-off is not amplified)
     def maxdiff(other, sel=None):
-        d = np.abs(np.asarray(other) - rbar_a[:len(other)])
+        d = np.abs(np.asarray(other) - rbar_a[: len(other)])
         if sel is not None:
-            d = d[sel[:len(d)]]
+            d = d[sel[: len(d)]]
         return float(d.max()) if d.size else float("nan")
 
     others = {"a_reused": rbar_a2, "b1": rbar_b1, "b2": rbar_b2, "b3": rbar_b3, "c": rbar_c}
@@ -344,69 +417,110 @@ def main() -> None:
     diffs_regular = {f"{k}_vs_a": maxdiff(v, regular) for k, v in others.items()}
     if not args.no_repeat:
         diffs["a_repeat_vs_a"] = diffs_regular["a_repeat_vs_a"] = rep_diff
-    diffs["b1_vs_b3"] = float(np.max(np.abs(rbar_b1 - rbar_b3[:len(rbar_b1)])))
-    diffs["b2_vs_b3"] = float(np.max(np.abs(rbar_b2 - rbar_b3[:len(rbar_b2)])))
-    worst_c = int(np.argmax(np.abs(rbar_c - rbar_a[:len(rbar_c)])))
+    diffs["b1_vs_b3"] = float(np.max(np.abs(rbar_b1 - rbar_b3[: len(rbar_b1)])))
+    diffs["b2_vs_b3"] = float(np.max(np.abs(rbar_b2 - rbar_b3[: len(rbar_b2)])))
+    worst_c = int(np.argmax(np.abs(rbar_c - rbar_a[: len(rbar_c)])))
 
     print()
     print(f"{'':34} {'seconds':>9} {'/ (a)':>7} {'/ (a' + chr(39) + ')':>7}")
-    rows = [("(a)  nj.sweep (compile incl.)", sweep_s),
-            ("(a)  nj.sweep, second call", sweep2_s),
-            ("(a') vmapped, compiled reused", reused_s),
-            ("(b1) load + run per value", b1["seconds"]),
-            ("(b2) scene.run(params) per value", b2["seconds"]),
-            ("(b3) one compiled frame", b3["seconds"]),
-            ("(b3) ... without the compile", b3["seconds_without_compile"]),
-            ("(c)  NumPy", c["seconds"])]
+    rows = [
+        ("(a)  nj.sweep (compile incl.)", sweep_s),
+        ("(a)  nj.sweep, second call", sweep2_s),
+        ("(a') vmapped, compiled reused", reused_s),
+        ("(b1) load + run per value", b1["seconds"]),
+        ("(b2) scene.run(params) per value", b2["seconds"]),
+        ("(b3) one compiled frame", b3["seconds"]),
+        ("(b3) ... without the compile", b3["seconds_without_compile"]),
+        ("(c)  NumPy", c["seconds"]),
+    ]
     for label, s in rows:
         if s is not None:
             print(f"{label:34} {s:9.2f} {s / sweep_s:7.2f} {s / reused_s:7.2f}")
     print()
-    print(f"sequential (b3) / vmapped (a): {b3['seconds'] / sweep_s:.2f}   "
-          f"NumPy (c) / vmapped (a): {c['seconds'] / sweep_s:.2f}")
-    print(f"sequential without compile (b3) / vmapped compiled reused (a'): "
-          f"{b3['seconds_without_compile'] / reused_s:.2f}")
-    print("max |Rbar - Rbar(a)|, all K:     " + ", ".join(f"{k} {v:.1e}" for k, v in
-                                                       diffs.items()))
+    print(
+        f"sequential (b3) / vmapped (a): {b3['seconds'] / sweep_s:.2f}   "
+        f"NumPy (c) / vmapped (a): {c['seconds'] / sweep_s:.2f}"
+    )
+    print(
+        f"sequential without compile (b3) / vmapped compiled reused (a'): "
+        f"{b3['seconds_without_compile'] / reused_s:.2f}"
+    )
+    print("max |Rbar - Rbar(a)|, all K:     " + ", ".join(f"{k} {v:.1e}" for k, v in diffs.items()))
     if sens is not None:
-        print(f"max |Rbar - Rbar(a)|, regular K ({int(regular.sum())} values, perturbed (c) "
-              f"within {args.regular_tol:g}): " + ", ".join(f"{k} {v:.1e}" for k, v in
-                                                        diffs_regular.items()))
-        print(f"  chaotic K: {np.round(ks[:len(sens)][sens > args.regular_tol], 3).tolist()}")
-    print(f"  (c) worst at K = {ks[worst_c]:g}: {rbar_c[worst_c]:.12f} vs (a) "
-          f"{rbar_a[worst_c]:.12f}" + ("" if sens is None else
-                                       f"; (c) perturbed moves it by {sens[worst_c]:.1e}"))
+        print(
+            f"max |Rbar - Rbar(a)|, regular K ({int(regular.sum())} values, perturbed (c) "
+            f"within {args.regular_tol:g}): "
+            + ", ".join(f"{k} {v:.1e}" for k, v in diffs_regular.items())
+        )
+        print(f"  chaotic K: {np.round(ks[: len(sens)][sens > args.regular_tol], 3).tolist()}")
+    print(
+        f"  (c) worst at K = {ks[worst_c]:g}: {rbar_c[worst_c]:.12f} vs (a) "
+        f"{rbar_a[worst_c]:.12f}"
+        + ("" if sens is None else f"; (c) perturbed moves it by {sens[worst_c]:.1e}")
+    )
     for label, part in (("b1", b1), ("b2", b2), ("c", c)):
         if part["extrapolated"]:
-            print(f"  ({label}) timed {part['runs_measured']} of {runs} runs, total extrapolated "
-                  "linearly")
+            print(
+                f"  ({label}) timed {part['runs_measured']} of {runs} runs, total extrapolated "
+                "linearly"
+            )
 
     payload = {
-        "scene": args.scene.name, "values": runs, "K": ks.tolist(), "ic": args.ic,
-        "oscillators": n_osc, "steps": args.steps, "dt": dt, "avg_steps": avg,
+        "scene": args.scene.name,
+        "values": runs,
+        "K": ks.tolist(),
+        "ic": args.ic,
+        "oscillators": n_osc,
+        "steps": args.steps,
+        "dt": dt,
+        "avg_steps": avg,
         "first_load_seconds": first_load,
-        "a_sweep": {"seconds": sweep_s, "second_call_seconds": sweep2_s, "chunks": res.chunks,
-                    "devices": res.devices,
-                    "note": "nj.sweep builds new jitted functions every call, so the second "
-                            "call compiles again"},
-        "a_vmapped_reused": {"seconds": reused_s, "compile_seconds": reused_compile,
-                             "note": "the sweep's _BatchRunner frame function, compiled "
-                                     "beforehand, then the whole run timed"},
-        "b1_load_and_run": b1, "b2_scene_run_params": b2, "b3_one_compiled_frame": b3,
+        "a_sweep": {
+            "seconds": sweep_s,
+            "second_call_seconds": sweep2_s,
+            "chunks": res.chunks,
+            "devices": res.devices,
+            "note": "nj.sweep builds new jitted functions every call, so the second "
+            "call compiles again",
+        },
+        "a_vmapped_reused": {
+            "seconds": reused_s,
+            "compile_seconds": reused_compile,
+            "note": "the sweep's _BatchRunner frame function, compiled "
+            "beforehand, then the whole run timed",
+        },
+        "b1_load_and_run": b1,
+        "b2_scene_run_params": b2,
+        "b3_one_compiled_frame": b3,
         "c_numpy": {**c, "note": "independent NumPy code; W = 1 - d/(Delta + 1e-6), dense"},
-        "sensitivity": None if sens is None else {
-            "perturb": args.perturb, "regular_tol": args.regular_tol,
-            "rbar_change": sens.tolist(), "regular": regular.tolist(),
+        "sensitivity": None
+        if sens is None
+        else {
+            "perturb": args.perturb,
+            "regular_tol": args.regular_tol,
+            "rbar_change": sens.tolist(),
+            "regular": regular.tolist(),
             "note": "(c) rerun with theta0 + perturb*cos(i); K where Rbar moves by more than "
-                    "regular_tol are chaotic: there, independent codes (or vmapped vs not) "
-                    "differ by O(the perturbed change), not by round-off"},
-        "ratios": {"b3_over_a": b3["seconds"] / sweep_s,
-                   "b3_without_compile_over_a_reused": b3["seconds_without_compile"] / reused_s,
-                   "b1_over_a": b1["seconds"] / sweep_s, "b2_over_a": b2["seconds"] / sweep_s,
-                   "c_over_a": c["seconds"] / sweep_s, "c_over_a_reused": c["seconds"] / reused_s},
-        "max_abs_diff_rbar": diffs, "max_abs_diff_rbar_regular_k": diffs_regular,
-        "rbar": {"a": rbar_a.tolist(), "b1": rbar_b1.tolist(), "b2": rbar_b2.tolist(),
-                 "b3": rbar_b3.tolist(), "c": rbar_c.tolist()},
+            "regular_tol are chaotic: there, independent codes (or vmapped vs not) "
+            "differ by O(the perturbed change), not by round-off",
+        },
+        "ratios": {
+            "b3_over_a": b3["seconds"] / sweep_s,
+            "b3_without_compile_over_a_reused": b3["seconds_without_compile"] / reused_s,
+            "b1_over_a": b1["seconds"] / sweep_s,
+            "b2_over_a": b2["seconds"] / sweep_s,
+            "c_over_a": c["seconds"] / sweep_s,
+            "c_over_a_reused": c["seconds"] / reused_s,
+        },
+        "max_abs_diff_rbar": diffs,
+        "max_abs_diff_rbar_regular_k": diffs_regular,
+        "rbar": {
+            "a": rbar_a.tolist(),
+            "b1": rbar_b1.tolist(),
+            "b2": rbar_b2.tolist(),
+            "b3": rbar_b3.tolist(),
+            "c": rbar_c.tolist(),
+        },
     }
     print(f"saved {save(args.name, payload)}")
 

@@ -17,21 +17,23 @@ from pathlib import Path
 import jax
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import median_time, save  # noqa: E402
+from common import median_time, save
 
-from nauticle_jax.case import case_from_text  # noqa: E402
-from nauticle_jax.frames import FrameRunner  # noqa: E402
-from nauticle_jax.scene import Scene, apply_overrides  # noqa: E402
+from nauticle_jax.case import case_from_text
+from nauticle_jax.frames import FrameRunner
+from nauticle_jax.scene import Scene, apply_overrides
 
 CASE = Path(__file__).resolve().parents[1] / "cases" / "damped_oscillators.yaml"
 
 
 def build_scene(precision: str, particles: int, dt: float, steps: int):
     """The damped-oscillator case with side x side particles on its unit square."""
-    side = int(round(particles ** 0.5))
+    side = int(round(particles**0.5))
     text = CASE.read_text().replace("gip_dist: 0.1|0.1", f"gip_dist: 1/{side}|1/{side}")
-    case = apply_overrides(case_from_text(text, file=CASE),
-                           {"dt": dt, "print_interval": steps * dt, "simulated_time": 1e6})
+    case = apply_overrides(
+        case_from_text(text, file=CASE),
+        {"dt": dt, "print_interval": steps * dt, "simulated_time": 1e6},
+    )
     return Scene(case, precision)
 
 
@@ -50,10 +52,16 @@ def measure(precision: str, particles: int, steps: int, repeats: int) -> dict:
     frame()
     first = time.perf_counter() - t
     med, all_times = median_time(frame, repeats)
-    return {"precision": precision, "particles": n, "steps_per_frame": steps,
-            "compile_seconds": first - med, "frame_seconds_median": med,
-            "frame_seconds": all_times, "particle_steps_per_second": n * steps / med,
-            "microseconds_per_particle_step": med / (n * steps) * 1e6}
+    return {
+        "precision": precision,
+        "particles": n,
+        "steps_per_frame": steps,
+        "compile_seconds": first - med,
+        "frame_seconds_median": med,
+        "frame_seconds": all_times,
+        "particle_steps_per_second": n * steps / med,
+        "microseconds_per_particle_step": med / (n * steps) * 1e6,
+    }
 
 
 def main() -> None:
@@ -63,12 +71,16 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     rows = [measure(p, args.particles, args.steps, args.repeats) for p in ("single", "double")]
-    print(f"{'precision':>9} {'particles':>10} {'compile s':>10} {'frame s':>9} "
-          f"{'Mparticle-steps/s':>18} {'us/particle-step':>17}")
+    print(
+        f"{'precision':>9} {'particles':>10} {'compile s':>10} {'frame s':>9} "
+        f"{'Mparticle-steps/s':>18} {'us/particle-step':>17}"
+    )
     for r in rows:
-        print(f"{r['precision']:>9} {r['particles']:>10} {r['compile_seconds']:>10.3f} "
-              f"{r['frame_seconds_median']:>9.4f} {r['particle_steps_per_second'] / 1e6:>18.2f} "
-              f"{r['microseconds_per_particle_step']:>17.4f}")
+        print(
+            f"{r['precision']:>9} {r['particles']:>10} {r['compile_seconds']:>10.3f} "
+            f"{r['frame_seconds_median']:>9.4f} {r['particle_steps_per_second'] / 1e6:>18.2f} "
+            f"{r['microseconds_per_particle_step']:>17.4f}"
+        )
     path = save("ode_throughput", {"scene": str(CASE.name), "results": rows})
     print(f"saved {path}")
 

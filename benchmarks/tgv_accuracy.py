@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import save  # noqa: E402
+from common import save
 
-import nauticle_jax as nj  # noqa: E402
+import nauticle_jax as nj
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -30,8 +30,13 @@ def exact_velocity(r, t, nu, U=1.0):
     """The Taylor-Green field of the dissertation's appendix A.2, decayed to time t."""
     x, y = r[:, 0], r[:, 1]
     f = U * np.exp(-8 * np.pi**2 * nu * t)
-    return f * np.stack([np.sin(2 * np.pi * x) * np.cos(2 * np.pi * y),
-                         -np.cos(2 * np.pi * x) * np.sin(2 * np.pi * y)], axis=1)
+    return f * np.stack(
+        [
+            np.sin(2 * np.pi * x) * np.cos(2 * np.pi * y),
+            -np.cos(2 * np.pi * x) * np.sin(2 * np.pi * y),
+        ],
+        axis=1,
+    )
 
 
 def metrics(r, v, m, t, nu, e0):
@@ -40,18 +45,28 @@ def metrics(r, v, m, t, nu, e0):
     ve = np.linalg.norm(exact_velocity(r, t, nu), axis=1)
     umax = np.exp(-8 * np.pi**2 * nu * t)
     energy = 0.5 * np.sum(m * vmag**2)
-    return {"t": t, "E/E0": energy / e0, "E/E0 exact": float(np.exp(-16 * np.pi**2 * nu * t)),
-            "Linf": abs(vmag.max() - umax) / umax,
-            "L1": float(np.mean(np.abs(vmag - ve)) / np.mean(np.abs(ve)))}
+    return {
+        "t": t,
+        "E/E0": energy / e0,
+        "E/E0 exact": float(np.exp(-16 * np.pi**2 * nu * t)),
+        "Linf": abs(vmag.max() - umax) / umax,
+        "L1": float(np.mean(np.abs(vmag - ve)) / np.mean(np.abs(ve))),
+    }
 
 
 def run(scene_file: Path, n: int, t_end: float, precision: str, every: float) -> dict:
-    scene = nj.load(scene_file, precision=precision, overrides={
-        "dx": f"L/{n}", "simulated_time": t_end, "print_interval": every})
+    scene = nj.load(
+        scene_file,
+        precision=precision,
+        overrides={"dx": f"L/{n}", "simulated_time": t_end, "print_interval": every},
+    )
     nu = float(scene.setup.constant_values.get("nu", 0.005))
     f0 = scene.fields(scene.state)
-    m = np.asarray(f0["mass"]) if "mass" in f0 else \
-        np.full(scene.plan.n, float(scene.setup.constant_values["mass"]))
+    m = (
+        np.asarray(f0["mass"])
+        if "mass" in f0
+        else np.full(scene.plan.n, float(scene.setup.constant_values["mass"]))
+    )
     e0 = 0.5 * np.sum(m * np.sum(np.asarray(f0["v"]) ** 2, axis=1))
     rows = []
     started = time.perf_counter()
@@ -62,14 +77,23 @@ def run(scene_file: Path, n: int, t_end: float, precision: str, every: float) ->
         row["wall_s"] = time.perf_counter() - started
         row["steps"] = info.total_steps
         rows.append(row)
-        print(f"  L/dx={n} t={row['t']:.3f} E/E0={row['E/E0']:.5f} (exact "
-              f"{row['E/E0 exact']:.5f}) Linf={row['Linf']:.4f} L1={row['L1']:.4f} "
-              f"wall={row['wall_s']:.1f}s", flush=True)
+        print(
+            f"  L/dx={n} t={row['t']:.3f} E/E0={row['E/E0']:.5f} (exact "
+            f"{row['E/E0 exact']:.5f}) Linf={row['Linf']:.4f} L1={row['L1']:.4f} "
+            f"wall={row['wall_s']:.1f}s",
+            flush=True,
+        )
 
     result = scene.run(progress=on_frame)
-    return {"scene": scene_file.name, "L/dx": n, "particles": scene.plan.n,
-            "precision": precision, "steps": result.steps, "seconds": result.seconds,
-            "frames": rows}
+    return {
+        "scene": scene_file.name,
+        "L/dx": n,
+        "particles": scene.plan.n,
+        "precision": precision,
+        "steps": result.steps,
+        "seconds": result.seconds,
+        "frames": rows,
+    }
 
 
 def main() -> None:
@@ -82,14 +106,18 @@ def main() -> None:
     ap.add_argument("--name", default="tgv_accuracy")
     args = ap.parse_args()
     runs = [run(args.scene, n, args.t_end, args.precision, args.every) for n in args.n]
-    print(f"\n{'L/dx':>5} {'t':>5} {'E/E0':>8} {'exact':>8} {'|dE|':>8} {'Linf':>8} {'L1':>8} "
-          f"{'wall s':>8}")
+    print(
+        f"\n{'L/dx':>5} {'t':>5} {'E/E0':>8} {'exact':>8} {'|dE|':>8} {'Linf':>8} {'L1':>8} "
+        f"{'wall s':>8}"
+    )
     for r in runs:
         for row in r["frames"]:
-            if abs(row["t"] * 2 - round(row["t"] * 2)) < 1e-9:       # t = 0.5, 1, 1.5, ...
-                print(f"{r['L/dx']:>5} {row['t']:>5.2f} {row['E/E0']:>8.5f} "
-                      f"{row['E/E0 exact']:>8.5f} {abs(row['E/E0'] - row['E/E0 exact']):>8.5f} "
-                      f"{row['Linf']:>8.4f} {row['L1']:>8.4f} {row['wall_s']:>8.1f}")
+            if abs(row["t"] * 2 - round(row["t"] * 2)) < 1e-9:  # t = 0.5, 1, 1.5, ...
+                print(
+                    f"{r['L/dx']:>5} {row['t']:>5.2f} {row['E/E0']:>8.5f} "
+                    f"{row['E/E0 exact']:>8.5f} {abs(row['E/E0'] - row['E/E0 exact']):>8.5f} "
+                    f"{row['Linf']:>8.4f} {row['L1']:>8.4f} {row['wall_s']:>8.1f}"
+                )
     print(f"saved {save(args.name, {'runs': runs})}")
     plot(runs, args.name)
 
@@ -100,7 +128,6 @@ def plot(runs, name):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
     from common import RESULTS
 
     fig, ax = plt.subplots(figsize=(5, 3.6))

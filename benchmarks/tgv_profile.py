@@ -17,18 +17,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-import time
 from pathlib import Path
 
 import jax
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import median_time, save  # noqa: E402
+from common import median_time, save
 
-import nauticle_jax as nj  # noqa: E402
-from nauticle_jax import neighbours as nb  # noqa: E402
-from nauticle_jax.frames import FrameRunner  # noqa: E402
+import nauticle_jax as nj
+from nauticle_jax import neighbours as nb
+from nauticle_jax.frames import FrameRunner
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -43,13 +42,17 @@ def main() -> None:
     ap.add_argument("--name", default="tgv_profile")
     args = ap.parse_args()
 
-    scene = nj.load(args.scene, precision=args.precision,
-                    overrides={"dx": f"L/{args.n}", "print_interval": args.frame_time})
+    scene = nj.load(
+        args.scene,
+        precision=args.precision,
+        overrides={"dx": f"L/{args.n}", "print_interval": args.frame_time},
+    )
     n = scene.plan.n
     runner = FrameRunner(scene.program)
     state = scene.state
     frame = lambda: jax.block_until_ready(  # noqa: E731
-        runner.run_frame(scene.params, state, 0.0, args.frame_time).state)
+        runner.run_frame(scene.params, state, 0.0, args.frame_time).state
+    )
     frame()
     frame_s, _ = median_time(frame, args.repeats)
     steps = runner.run_frame(scene.params, state, 0.0, args.frame_time).steps
@@ -58,10 +61,9 @@ def main() -> None:
     spec, nl = inter.spec, state.neighbours
     r = scene.fields(state)["r"]
     update = jax.jit(nb.update, static_argnums=0)
-    stale = dataclasses.replace(nl, reference=nl.reference + spec.skin)   # forces a rebuild
+    stale = dataclasses.replace(nl, reference=nl.reference + spec.skin)  # forces a rebuild
     jax.block_until_ready(update(spec, stale, r))
-    rebuild_s, _ = median_time(lambda: jax.block_until_ready(update(spec, stale, r)),
-                               args.repeats)
+    rebuild_s, _ = median_time(lambda: jax.block_until_ready(update(spec, stale, r)), args.repeats)
     jax.block_until_ready(update(spec, nl, r))
     check_s, _ = median_time(lambda: jax.block_until_ready(update(spec, nl, r)), args.repeats)
 
@@ -69,32 +71,48 @@ def main() -> None:
     s, rebuilds = state, 0
     for _ in range(steps):
         new = step(scene.params, s)
-        rebuilds += int(not np.array_equal(np.asarray(new.neighbours.reference),
-                                           np.asarray(s.neighbours.reference)))
+        rebuilds += int(
+            not np.array_equal(
+                np.asarray(new.neighbours.reference), np.asarray(s.neighbours.reference)
+            )
+        )
         s = new
 
     per_step = frame_s / steps
     rebuild_share = rebuilds * rebuild_s / frame_s
     us = lambda seconds: seconds / n * 1e6  # noqa: E731  (per particle)
-    rows = [("step (inside a compiled frame)", per_step, 1.0),
-            ("one forced neighbour rebuild", rebuild_s, None),
-            (f"rebuilds: {rebuilds} in {steps} steps", rebuilds * rebuild_s / steps,
-             rebuild_share),
-            ("displacement check (no rebuild), jitted alone", check_s, None),
-            ("equations and the rest", per_step - rebuilds * rebuild_s / steps,
-             1 - rebuild_share)]
-    print(f"{args.scene.name}, L/dx = {args.n}, {n} particles, {args.precision}, "
-          f"{steps} steps per frame of {args.frame_time:g}")
+    rows = [
+        ("step (inside a compiled frame)", per_step, 1.0),
+        ("one forced neighbour rebuild", rebuild_s, None),
+        (f"rebuilds: {rebuilds} in {steps} steps", rebuilds * rebuild_s / steps, rebuild_share),
+        ("displacement check (no rebuild), jitted alone", check_s, None),
+        ("equations and the rest", per_step - rebuilds * rebuild_s / steps, 1 - rebuild_share),
+    ]
+    print(
+        f"{args.scene.name}, L/dx = {args.n}, {n} particles, {args.precision}, "
+        f"{steps} steps per frame of {args.frame_time:g}"
+    )
     print(f"{'':50} {'ms':>9} {'us/particle':>12} {'share':>7}")
     for label, seconds, share in rows:
         sh = f"{100 * share:6.1f}%" if share is not None else ""
         print(f"{label:50} {1e3 * seconds:9.3f} {us(seconds):12.4f} {sh:>7}")
-    path = save(args.name, {
-        "scene": args.scene.name, "L/dx": args.n, "particles": n, "precision": args.precision,
-        "steps_per_frame": steps, "frame_seconds_median": frame_s, "step_seconds": per_step,
-        "rebuild_seconds": rebuild_s, "rebuilds_per_frame": rebuilds,
-        "check_seconds": check_s, "rebuild_share": rebuild_share,
-        "microseconds_per_particle_step": us(per_step)})
+    path = save(
+        args.name,
+        {
+            "scene": args.scene.name,
+            "L/dx": args.n,
+            "particles": n,
+            "precision": args.precision,
+            "steps_per_frame": steps,
+            "frame_seconds_median": frame_s,
+            "step_seconds": per_step,
+            "rebuild_seconds": rebuild_s,
+            "rebuilds_per_frame": rebuilds,
+            "check_seconds": check_s,
+            "rebuild_share": rebuild_share,
+            "microseconds_per_particle_step": us(per_step),
+        },
+    )
     print(f"saved {path}")
 
 

@@ -27,9 +27,9 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import save  # noqa: E402
+from common import save
 
-import nauticle_jax as nj  # noqa: E402
+import nauticle_jax as nj
 
 ROOT = Path(__file__).resolve().parents[1]
 ENERGY = "fsum(mass*transpose(v)*v)/2/E0"
@@ -70,13 +70,32 @@ def main() -> None:
         ad = float(nj.jit(jax.grad(lambda q: roll(q)["E"][-1]))(p)["nu"])  # noqa: B023
         t = steps * DT
         cont = -16 * np.pi**2 * t * e
-        rows.append({"steps": steps, "t": t, "E": e, "ad": ad, "fd_1e-3": fd[1e-3],
-                     "fd_1e-5": fd[1e-5], "continuum": cont})
-        print(f"{steps:6d} {t:6.3f} {ad:12.4f} {fd[1e-3]:12.4f} {fd[1e-5]:12.4f} {cont:12.4f}",
-              flush=True)
-    path = save(args.name, {"L/dx": args.n, "particles": scene.plan.n, "dt": DT,
-                            "growth_times": (np.arange(1, len(base) + 1) * 10 * DT).tolist(),
-                            "growth": growth, "derivatives": rows})
+        rows.append(
+            {
+                "steps": steps,
+                "t": t,
+                "E": e,
+                "ad": ad,
+                "fd_1e-3": fd[1e-3],
+                "fd_1e-5": fd[1e-5],
+                "continuum": cont,
+            }
+        )
+        print(
+            f"{steps:6d} {t:6.3f} {ad:12.4f} {fd[1e-3]:12.4f} {fd[1e-5]:12.4f} {cont:12.4f}",
+            flush=True,
+        )
+    path = save(
+        args.name,
+        {
+            "L/dx": args.n,
+            "particles": scene.plan.n,
+            "dt": DT,
+            "growth_times": (np.arange(1, len(base) + 1) * 10 * DT).tolist(),
+            "growth": growth,
+            "derivatives": rows,
+        },
+    )
     print(f"saved {path}")
 
 

@@ -19,18 +19,19 @@ import jax
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import median_time, save  # noqa: E402
+from common import median_time, save
 
-import nauticle_jax as nj  # noqa: E402
-from nauticle_jax import neighbours as nb  # noqa: E402
-from nauticle_jax.frames import FrameRunner  # noqa: E402
+import nauticle_jax as nj
+from nauticle_jax import neighbours as nb
+from nauticle_jax.frames import FrameRunner
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def measure(scene_file: Path, n: int, precision: str, frame_time: float, repeats: int) -> dict:
-    scene = nj.load(scene_file, precision=precision,
-                    overrides={"dx": f"L/{n}", "print_interval": frame_time})
+    scene = nj.load(
+        scene_file, precision=precision, overrides={"dx": f"L/{n}", "print_interval": frame_time}
+    )
     runner = FrameRunner(scene.program)
     state = scene.state
 
@@ -49,13 +50,21 @@ def measure(scene_file: Path, n: int, precision: str, frame_time: float, repeats
     _, dist, mask = nb.pair_geometry(inter.spec, state.neighbours, r)
     within = np.asarray(mask & (dist < inter.radius) & (dist > 1e-6))
     particles = scene.plan.n
-    return {"L/dx": n, "precision": precision, "particles": particles, "steps_per_frame": steps,
-            "compile_seconds": first_s - med, "frame_seconds_median": med,
-            "frame_seconds": times, "particle_steps_per_second": particles * steps / med,
-            "microseconds_per_particle_step": med / (particles * steps) * 1e6,
-            "mean_neighbours": float(within.sum(axis=1).mean()),
-            "neighbour_capacity": int(state.neighbours.capacity),
-            "radius": inter.radius, "skin": inter.skin}
+    return {
+        "L/dx": n,
+        "precision": precision,
+        "particles": particles,
+        "steps_per_frame": steps,
+        "compile_seconds": first_s - med,
+        "frame_seconds_median": med,
+        "frame_seconds": times,
+        "particle_steps_per_second": particles * steps / med,
+        "microseconds_per_particle_step": med / (particles * steps) * 1e6,
+        "mean_neighbours": float(within.sum(axis=1).mean()),
+        "neighbour_capacity": int(state.neighbours.capacity),
+        "radius": inter.radius,
+        "skin": inter.skin,
+    }
 
 
 def main() -> None:
@@ -72,11 +81,13 @@ def main() -> None:
         for p in args.precision:
             rows.append(measure(args.scene, n, p, args.frame_time, args.repeats))
             r = rows[-1]
-            print(f"L/dx={n:4d} {p:>6}: {r['particles']:7d} particles, {r['steps_per_frame']} "
-                  f"steps/frame, compile {r['compile_seconds']:.2f} s, "
-                  f"{r['microseconds_per_particle_step']:.3f} us/particle-step, "
-                  f"{r['mean_neighbours']:.1f} neighbours (K={r['neighbour_capacity']})",
-                  flush=True)
+            print(
+                f"L/dx={n:4d} {p:>6}: {r['particles']:7d} particles, {r['steps_per_frame']} "
+                f"steps/frame, compile {r['compile_seconds']:.2f} s, "
+                f"{r['microseconds_per_particle_step']:.3f} us/particle-step, "
+                f"{r['mean_neighbours']:.1f} neighbours (K={r['neighbour_capacity']})",
+                flush=True,
+            )
     print(f"saved {save(args.name, {'scene': args.scene.name, 'results': rows})}")
 
 

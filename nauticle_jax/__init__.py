@@ -14,13 +14,22 @@ Scenes are YAML files with free-form SFL equations (see the README). The public 
 
 __version__ = "0.1.0"
 
-from .errors import (CapacityError as CapacityError, CaseError as CaseError,
-                     GradientError as GradientError,
-                     DivergenceError as DivergenceError, NauticleError as NauticleError,
-                     ResumeError as ResumeError, StaticParameterError as StaticParameterError)
-from .scene import Scene as Scene, load as load
+from .errors import CapacityError as CapacityError
+from .errors import CaseError as CaseError
+from .errors import DivergenceError as DivergenceError
+from .errors import GradientError as GradientError
+from .errors import NauticleError as NauticleError
+from .errors import ResumeError as ResumeError
+from .errors import StaticParameterError as StaticParameterError
+from .fit import FitResult as FitResult
+from .fit import Target as Target
+from .fit import fit as fit
+from .fit import read_target as read_target
+from .rollout import Rollout as Rollout
+from .rollout import fixed_dt_form as fixed_dt_form
+from .scene import Scene as Scene
+from .scene import load as load
 from .state import State as State
-from .sweep import SweepResult as SweepResult, sweep as sweep
-from .rollout import Rollout as Rollout, fixed_dt_form as fixed_dt_form
-from .fit import FitResult as FitResult, Target as Target, fit as fit, read_target as read_target
+from .sweep import SweepResult as SweepResult
+from .sweep import sweep as sweep
 from .xla import jit as jit

@@ -39,17 +39,19 @@ _HELPERS = (
     "NeighborListFormat",
     "PartitionError",
 )
-_NEIGHBOR_LIST_FIELDS = frozenset({
-    "idx",
-    "reference_position",
-    "error",
-    "cell_list_capacity",
-    "max_occupancy",
-    "format",
-    "cell_size",
-    "cell_list_fn",
-    "update_fn",
-})
+_NEIGHBOR_LIST_FIELDS = frozenset(
+    {
+        "idx",
+        "reference_position",
+        "error",
+        "cell_list_capacity",
+        "max_occupancy",
+        "format",
+        "cell_size",
+        "cell_list_fn",
+        "update_fn",
+    }
+)
 
 
 def _installed_version() -> str:

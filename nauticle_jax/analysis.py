@@ -59,12 +59,12 @@ class ExprInfo:
     """What one expression reads and needs (see the module docstring)."""
 
     reads: frozenset[str]
-    history: frozenset[str]        # symbols whose value before their last assignment is read
-    history_nodes: tuple[tuple[str, Name], ...]   # (function, argument) pairs
-    static_names: frozenset[str]   # names inside arguments that must be known before the run
+    history: frozenset[str]  # symbols whose value before their last assignment is read
+    history_nodes: tuple[tuple[str, Name], ...]  # (function, argument) pairs
+    static_names: frozenset[str]  # names inside arguments that must be known before the run
     random: bool
     pairs: tuple[PairNeed, ...]
-    kernels: tuple[str, ...]       # the kernel arguments, as written
+    kernels: tuple[str, ...]  # the kernel arguments, as written
 
     @property
     def needs_pairs(self) -> bool:
@@ -102,6 +102,12 @@ def analyse(expr: Expression, registry: Registry) -> ExprInfo:
                 kernel = node.args[req.kernel_arg]
                 kernels.append(to_text(kernel))
             pairs.append(PairNeed(node.func, req, expr, node.args[req.radius_arg], kernel))
-    return ExprInfo(reads=frozenset(expr.names()), history=frozenset(history),
-                    history_nodes=tuple(history_nodes), static_names=frozenset(static),
-                    random=random, pairs=tuple(pairs), kernels=tuple(kernels))
+    return ExprInfo(
+        reads=frozenset(expr.names()),
+        history=frozenset(history),
+        history_nodes=tuple(history_nodes),
+        static_names=frozenset(static),
+        random=random,
+        pairs=tuple(pairs),
+        kernels=tuple(kernels),
+    )

@@ -25,11 +25,37 @@ NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 # Built-in symbols of the workspace (features §1.4) and the YAML section names the original
 # reserves. A user cannot declare these as constants, variables or fields.
-BUILTIN_SYMBOLS = {"id", "gid", "r", "numparticles", "write_case", "substeps", "all_steps",
-                   "periodic_jump", "e_i", "e_j", "e_k"}
-SECTION_NAMES = {"simulation", "workspace", "case", "variables", "constants", "fields",
-                 "particle_system", "parameter_space", "domain", "grid", "equations",
-                 "condition", "domain_min", "domain_max", "cell_size", "write_step"}
+BUILTIN_SYMBOLS = {
+    "id",
+    "gid",
+    "r",
+    "numparticles",
+    "write_case",
+    "substeps",
+    "all_steps",
+    "periodic_jump",
+    "e_i",
+    "e_j",
+    "e_k",
+}
+SECTION_NAMES = {
+    "simulation",
+    "workspace",
+    "case",
+    "variables",
+    "constants",
+    "fields",
+    "particle_system",
+    "parameter_space",
+    "domain",
+    "grid",
+    "equations",
+    "condition",
+    "domain_min",
+    "domain_max",
+    "cell_size",
+    "write_step",
+}
 
 NOT_SUPPORTED_SIMULATION = {
     "splitter": "adaptive particle refinement (splitting)",
@@ -235,7 +261,7 @@ class Case:
     outputs: tuple[OutputDecl, ...] = ()
     initial_condition: InitialCondition | None = None
     integrate: IntegrateDecl | None = None
-    capacity: Text | None = None             # particle_system.capacity (particle slots)
+    capacity: Text | None = None  # particle_system.capacity (particle slots)
     sinks: tuple[SinkDecl, ...] = ()
     emitters: tuple[EmitterDecl, ...] = ()
 
@@ -262,8 +288,13 @@ class _Reader:
     def at(self, node: YNode | None, path: str) -> Located:
         return Located(self.file, node.line if node is not None else None, path)
 
-    def mapping(self, node: YNode | None, path: str, allowed: dict[str, str | None],
-                repeatable: set[str] = frozenset()) -> YMap:
+    def mapping(
+        self,
+        node: YNode | None,
+        path: str,
+        allowed: dict[str, str | None],
+        repeatable: set[str] = frozenset(),
+    ) -> YMap:
         """Check ``node`` is a mapping whose keys are all in ``allowed`` (name -> None, or why not)."""
         if not isinstance(node, YMap):
             raise self.at(node, path).error(f"expected a mapping of keys, got {kind_name(node)}")
@@ -273,14 +304,15 @@ class _Reader:
             if key not in allowed:
                 raise Located(self.file, value.line, sub).error(
                     f"unknown key '{key}'{did_you_mean(key, allowed)}",
-                    hint="valid keys here: " + ", ".join(sorted(allowed)))
+                    hint="valid keys here: " + ", ".join(sorted(allowed)),
+                )
             if allowed[key] is not None:
                 raise Located(self.file, value.line, sub).error(
                     f"'{key}' ({allowed[key]}) is not supported yet by nauticle-jax",
-                    hint="remove this section; the README lists what is supported")
+                    hint="remove this section; the README lists what is supported",
+                )
             if key in seen and key not in repeatable:
-                raise Located(self.file, value.line, sub).error(
-                    f"'{key}' is given twice here")
+                raise Located(self.file, value.line, sub).error(f"'{key}' is given twice here")
             seen.add(key)
         return node
 
@@ -289,7 +321,8 @@ class _Reader:
             return []
         if not isinstance(node, YSeq):
             raise self.at(node, path).error(
-                f"expected a list ('- name: value' lines), got {kind_name(node)}")
+                f"expected a list ('- name: value' lines), got {kind_name(node)}"
+            )
         return node.items
 
     def scalar(self, node: YNode | None, path: str) -> str:
@@ -320,16 +353,15 @@ class _Reader:
         if not p.is_absolute():
             p = self.folder / p
         if must_exist and not p.is_file():
-            raise self.at(node, path).error(f"file '{text}' does not exist",
-                                            hint=f"looked for {p}")
+            raise self.at(node, path).error(f"file '{text}' does not exist", hint=f"looked for {p}")
         return p
 
 
 def _check_name(reader: _Reader, name: str, node: YNode, path: str, reserved: set[str]) -> None:
     if not NAME_RE.match(name):
         raise reader.at(node, path).error(
-            f"'{name}' is not a valid name: use letters, digits and '_', not starting with a "
-            "digit")
+            f"'{name}' is not a valid name: use letters, digits and '_', not starting with a digit"
+        )
     if name in reserved:
         if name in BUILTIN_SYMBOLS:
             what = "a built-in symbol (" + ", ".join(sorted(BUILTIN_SYMBOLS)) + ")"
@@ -337,18 +369,19 @@ def _check_name(reader: _Reader, name: str, node: YNode, path: str, reserved: se
             what = "a section name of the scene file"
         else:
             what = "an SFL function or constant ('nauticle functions' lists them)"
-        raise reader.at(node, path).error(f"'{name}' is a reserved name: it is {what}; "
-                                          "choose another name")
+        raise reader.at(node, path).error(
+            f"'{name}' is a reserved name: it is {what}; choose another name"
+        )
 
 
-def _definitions(reader: _Reader, node, path, reserved, taken,
-                 kind: str) -> tuple[Definition, ...]:
+def _definitions(reader: _Reader, node, path, reserved, taken, kind: str) -> tuple[Definition, ...]:
     out = []
     for i, item in enumerate(reader.sequence(node, path)):
         sub = f"{path}[{i}]"
         if not isinstance(item, YMap) or len(item.items) != 1:
-            raise reader.at(item, sub).error("each entry must be one 'name: value' pair",
-                                             hint="e.g. '- rho0: 1000'")
+            raise reader.at(item, sub).error(
+                "each entry must be one 'name: value' pair", hint="e.g. '- rho0: 1000'"
+            )
         name, value = item.items[0]
         _check_name(reader, name, item, sub, reserved)
         if name in taken:
@@ -364,13 +397,15 @@ def _fields(reader: _Reader, node, path, reserved, taken) -> tuple[FieldDecl, ..
     for i, item in enumerate(reader.sequence(node, path)):
         sub = f"{path}[{i}]"
         if not isinstance(item, YMap):
-            raise reader.at(item, sub).error("each field is a mapping 'name: value' with optional "
-                                             "symmetric, print and file keys")
+            raise reader.at(item, sub).error(
+                "each field is a mapping 'name: value' with optional symmetric, print and file keys"
+            )
         names = [k for k in item.keys() if k not in options]
         if len(names) != 1:
             raise reader.at(item, sub).error(
                 "each field entry needs exactly one 'name: value' pair besides the options "
-                f"{sorted(options)}; found {names or 'none'}")
+                f"{sorted(options)}; found {names or 'none'}"
+            )
         name = names[0]
         _check_name(reader, name, item, sub, reserved)
         if name in taken:
@@ -379,12 +414,16 @@ def _fields(reader: _Reader, node, path, reserved, taken) -> tuple[FieldDecl, ..
         sym = item.get("symmetric")
         prt = item.get("print")
         fil = item.get("file")
-        out.append(FieldDecl(
-            name=name, value=reader.sfl(item.get(name), f"{sub}.{name}"),
-            symmetric=True if sym is None else reader.boolean(sym, f"{sub}.symmetric"),
-            printable=True if prt is None else reader.boolean(prt, f"{sub}.print"),
-            file=None if fil is None else reader.file_path(fil, f"{sub}.file"),
-            at=reader.at(item, sub)))
+        out.append(
+            FieldDecl(
+                name=name,
+                value=reader.sfl(item.get(name), f"{sub}.{name}"),
+                symmetric=True if sym is None else reader.boolean(sym, f"{sub}.symmetric"),
+                printable=True if prt is None else reader.boolean(prt, f"{sub}.print"),
+                file=None if fil is None else reader.file_path(fil, f"{sub}.file"),
+                at=reader.at(item, sub),
+            )
+        )
     return tuple(out)
 
 
@@ -399,11 +438,13 @@ def _iterate_block(reader: _Reader, node, path: str) -> IterateDecl:
             raise reader.at(m, path).error(
                 f"an iterate block needs '{k}'",
                 hint="e.g. iterate: {name: depth, max_iterations: 50, until: "
-                     "\"lt(fmax(abs(h - h_prev)), 1e-10)\", equations: [...]}")
+                '"lt(fmax(abs(h - h_prev)), 1e-10)", equations: [...]}',
+            )
     name = reader.scalar(m.get("name"), f"{path}.name").strip()
     if not NAME_RE.match(name):
         raise reader.at(m.get("name"), f"{path}.name").error(
-            f"'{name}' is not a valid name: use letters, digits and '_'")
+            f"'{name}' is not a valid name: use letters, digits and '_'"
+        )
     limit = 100
     if m.get("max_iterations") is not None:
         text = reader.scalar(m.get("max_iterations"), f"{path}.max_iterations").strip()
@@ -413,16 +454,23 @@ def _iterate_block(reader: _Reader, node, path: str) -> IterateDecl:
             limit = 0
         if limit < 1:
             raise reader.at(m.get("max_iterations"), f"{path}.max_iterations").error(
-                f"max_iterations must be a whole number >= 1, got '{text}'")
+                f"max_iterations must be a whole number >= 1, got '{text}'"
+            )
     body = _equations(reader, m.get("equations"), f"{path}.equations", nested=True)
     if not body:
         raise reader.at(m, path).error("an iterate block needs at least one equation")
-    return IterateDecl(name, limit, reader.sfl(m.get("until"), f"{path}.until"), body,
-                       reader.at(m, f"{path} '{name}'"))
+    return IterateDecl(
+        name,
+        limit,
+        reader.sfl(m.get("until"), f"{path}.until"),
+        body,
+        reader.at(m, f"{path} '{name}'"),
+    )
 
 
-def _equations(reader: _Reader, node, path,
-               nested: bool = False) -> tuple[EquationDecl | IterateDecl, ...]:
+def _equations(
+    reader: _Reader, node, path, nested: bool = False
+) -> tuple[EquationDecl | IterateDecl, ...]:
     out: list[EquationDecl | IterateDecl] = []
     names: dict[str, int] = {}
 
@@ -430,23 +478,27 @@ def _equations(reader: _Reader, node, path,
         if name in names:
             raise reader.at(item, sub).error(
                 f"equation name '{name}' is used twice (also at {path}[{names[name]}])",
-                hint="equation names must be unique")
+                hint="equation names must be unique",
+            )
         names[name] = i
 
     for i, item in enumerate(reader.sequence(node, path)):
         sub = f"{path}[{i}]"
         if not isinstance(item, YMap):
-            raise reader.at(item, sub).error("each equation is 'name: lhs = rhs' with an optional "
-                                             "'condition'")
+            raise reader.at(item, sub).error(
+                "each equation is 'name: lhs = rhs' with an optional 'condition'"
+            )
         keys = [k for k in item.keys() if k != "condition"]
         if keys == ["iterate"] and isinstance(item.get("iterate"), YMap):
             if nested:
                 raise reader.at(item, sub).error(
                     "an iterate block cannot stand inside another iterate block or an "
-                    "integrate stage")
+                    "integrate stage"
+                )
             if item.get("condition") is not None:
                 raise reader.at(item, sub).error(
-                    "an iterate block takes no 'condition'; put conditions on its equations")
+                    "an iterate block takes no 'condition'; put conditions on its equations"
+                )
             block = _iterate_block(reader, item.get("iterate"), f"{sub}.iterate")
             for j, eq in enumerate(block.equations):
                 claim(eq.name, i, item, f"{sub}.iterate.equations[{j}]")
@@ -456,7 +508,8 @@ def _equations(reader: _Reader, node, path,
         if len(keys) != 1:
             raise reader.at(item, sub).error(
                 f"each equation entry needs exactly one 'name: lhs = rhs' pair (and optionally "
-                f"'condition'); found {keys or 'none'}")
+                f"'condition'); found {keys or 'none'}"
+            )
         name = keys[0]
         claim(name, i, item, sub)
         at = reader.at(item, f"{sub} '{name}'")
@@ -466,38 +519,49 @@ def _equations(reader: _Reader, node, path,
         except SFLError as err:
             raise err.located(at.describe()) from None
         cond = item.get("condition")
-        out.append(EquationDecl(name, eq, None if cond is None else
-                                reader.sfl(cond, f"{sub}.condition"), at))
+        out.append(
+            EquationDecl(
+                name, eq, None if cond is None else reader.sfl(cond, f"{sub}.condition"), at
+            )
+        )
     return tuple(out)
 
 
 def _integrate(reader: _Reader, node, path, equation_names: set[str]) -> IntegrateDecl:
     m = reader.mapping(node, path, {"scheme": None, "time": None, "stage": None, "rates": None})
-    scheme = "rk4" if m.get("scheme") is None else reader.scalar(m.get("scheme"),
-                                                                  f"{path}.scheme").strip()
+    scheme = (
+        "rk4"
+        if m.get("scheme") is None
+        else reader.scalar(m.get("scheme"), f"{path}.scheme").strip()
+    )
     if scheme not in SCHEMES:
         raise reader.at(m.get("scheme"), f"{path}.scheme").error(
             f"unknown scheme '{scheme}'{did_you_mean(scheme, SCHEMES)}",
             hint="schemes: euler (1st order), rk2 (midpoint), heun (2nd order), rk4 (classic, "
-                 "4th order)")
+            "4th order)",
+        )
     time = None
     if m.get("time") is not None:
         time = reader.scalar(m.get("time"), f"{path}.time").strip()
         if not NAME_RE.match(time):
             raise reader.at(m.get("time"), f"{path}.time").error(
-                f"'time' names the variable that holds the time, got '{time}'")
+                f"'time' names the variable that holds the time, got '{time}'"
+            )
     stage = _equations(reader, m.get("stage"), f"{path}.stage", nested=True)
     for eq in stage:
         if eq.name in equation_names:
-            raise eq.at.error(f"equation name '{eq.name}' is also used in simulation.case."
-                              "equations", hint="equation names must be unique")
+            raise eq.at.error(
+                f"equation name '{eq.name}' is also used in simulation.case.equations",
+                hint="equation names must be unique",
+            )
     rates, seen = [], set()
     for i, item in enumerate(reader.sequence(m.get("rates"), f"{path}.rates")):
         sub = f"{path}.rates[{i}]"
         if not isinstance(item, YMap) or len(item.items) != 1:
             raise reader.at(item, sub).error(
                 "each rate is one 'name: expression' pair, read as d(name)/dt = expression",
-                hint="e.g. '- theta: omega'")
+                hint="e.g. '- theta: omega'",
+            )
         name, value = item.items[0]
         if name in seen:
             raise reader.at(item, sub).error(f"'{name}' has two rates")
@@ -513,19 +577,32 @@ def _domain(reader: _Reader, node, path) -> DomainDecl:
     m = reader.mapping(node, path, keys)
     for k in ("cell_size", "minimum", "maximum", "boundary"):
         if m.get(k) is None:
-            raise reader.at(m, path).error(f"the domain needs '{k}'",
-                                           hint="a domain has cell_size, minimum, maximum and "
-                                                "boundary, each with one component per axis")
+            raise reader.at(m, path).error(
+                f"the domain needs '{k}'",
+                hint="a domain has cell_size, minimum, maximum and "
+                "boundary, each with one component per axis",
+            )
     skin = m.get("skin")
-    return DomainDecl(*(reader.sfl(m.get(k), f"{path}.{k}") for k in
-                        ("cell_size", "minimum", "maximum", "boundary")),
-                      skin=None if skin is None else reader.sfl(skin, f"{path}.skin"),
-                      at=reader.at(m, path))
+    return DomainDecl(
+        *(
+            reader.sfl(m.get(k), f"{path}.{k}")
+            for k in ("cell_size", "minimum", "maximum", "boundary")
+        ),
+        skin=None if skin is None else reader.sfl(skin, f"{path}.skin"),
+        at=reader.at(m, path),
+    )
 
 
 def _grid(reader: _Reader, node, path) -> GridDecl:
-    keys = {"gid": None, "gpos": None, "gsize": None, "goffset": None, "gip_dist": None,
-            "file": None, "fill": "filling an STL surface"}
+    keys = {
+        "gid": None,
+        "gpos": None,
+        "gsize": None,
+        "goffset": None,
+        "gip_dist": None,
+        "file": None,
+        "fill": "filling an STL surface",
+    }
     m = reader.mapping(node, path, keys)
 
     def opt(k):
@@ -534,24 +611,31 @@ def _grid(reader: _Reader, node, path) -> GridDecl:
 
     gid = m.get("gid")
     fil = m.get("file")
-    grid = GridDecl(gid=reader.sfl(gid, f"{path}.gid") if gid is not None else
-                    Text(parse("0"), reader.at(m, path)),
-                    gpos=opt("gpos"), gsize=opt("gsize"), goffset=opt("goffset"),
-                    gip_dist=opt("gip_dist"),
-                    file=None if fil is None else reader.file_path(fil, f"{path}.file"),
-                    at=reader.at(m, path))
+    grid = GridDecl(
+        gid=reader.sfl(gid, f"{path}.gid")
+        if gid is not None
+        else Text(parse("0"), reader.at(m, path)),
+        gpos=opt("gpos"),
+        gsize=opt("gsize"),
+        goffset=opt("goffset"),
+        gip_dist=opt("gip_dist"),
+        file=None if fil is None else reader.file_path(fil, f"{path}.file"),
+        at=reader.at(m, path),
+    )
     if grid.file is None:
         for k in ("gpos", "gsize", "gip_dist"):
             if getattr(grid, k) is None:
                 raise reader.at(m, path).error(
                     f"a generated grid needs '{k}'",
                     hint="give gpos, gsize and gip_dist (goffset and gid default to 0), or "
-                         "'file' to read the points from a text file")
+                    "'file' to read the points from a text file",
+                )
     else:
         extra = [k for k in ("gpos", "gsize", "goffset", "gip_dist") if getattr(grid, k)]
         if extra:
             raise reader.at(m, path).error(
-                f"a grid read from a file takes only 'gid' besides 'file', not {extra}")
+                f"a grid read from a file takes only 'gid' besides 'file', not {extra}"
+            )
     return grid
 
 
@@ -562,17 +646,22 @@ def _outputs(reader: _Reader, nodes, path) -> tuple[OutputDecl, ...]:
         sub = f"{path}[{i}]" if len(nodes) > 1 else path
         m = reader.mapping(node, sub, keys)
 
-        def get(k, default):
+        def get(k, default, m=m, sub=sub):
             v = m.get(k)
             if v is None:
                 return Text(parse(default), reader.at(m, f"{sub}.{k}"))
             return reader.sfl(v, f"{sub}.{k}")
 
         fil = m.get("file")
-        out.append(OutputDecl(
-            data=get("data", "r"), time=get("time", "T"),
-            file=reader.scalar(fil, f"{sub}.file") if fil is not None else "output.txt",
-            condition=get("condition", "true"), at=reader.at(m, sub)))
+        out.append(
+            OutputDecl(
+                data=get("data", "r"),
+                time=get("time", "T"),
+                file=reader.scalar(fil, f"{sub}.file") if fil is not None else "output.txt",
+                condition=get("condition", "true"),
+                at=reader.at(m, sub),
+            )
+        )
     names = [o.file for o in out]
     dup = {n for n in names if names.count(n) > 1}
     if dup:
@@ -586,8 +675,11 @@ def _sinks(reader: _Reader, nodes, path) -> tuple[SinkDecl, ...]:
         sub = f"{path}[{i}]" if len(nodes) > 1 else path
         m = reader.mapping(node, sub, {"condition": None})
         cond = m.get("condition")
-        text = reader.sfl(cond, f"{sub}.condition") if cond is not None else \
-            Text(parse("false"), reader.at(m, f"{sub}.condition"))
+        text = (
+            reader.sfl(cond, f"{sub}.condition")
+            if cond is not None
+            else Text(parse("false"), reader.at(m, f"{sub}.condition"))
+        )
         out.append(SinkDecl(text, reader.at(m, sub)))
     return tuple(out)
 
@@ -596,21 +688,26 @@ def _emitters(reader: _Reader, nodes, path, field_names: set[str]) -> tuple[Emit
     out = []
     for i, node in enumerate(nodes):
         sub = f"{path}[{i}]" if len(nodes) > 1 else path
-        m = reader.mapping(node, sub, {"condition": None, "grid": None, "initializer": None},
-                           repeatable={"grid"})
+        m = reader.mapping(
+            node, sub, {"condition": None, "grid": None, "initializer": None}, repeatable={"grid"}
+        )
         cond = m.get("condition")
-        text = reader.sfl(cond, f"{sub}.condition") if cond is not None else \
-            Text(parse("false"), reader.at(m, f"{sub}.condition"))
-        grids = tuple(_grid(reader, g, f"{sub}.grid[{j}]")
-                      for j, g in enumerate(m.get_all("grid")))
+        text = (
+            reader.sfl(cond, f"{sub}.condition")
+            if cond is not None
+            else Text(parse("false"), reader.at(m, f"{sub}.condition"))
+        )
+        grids = tuple(_grid(reader, g, f"{sub}.grid[{j}]") for j, g in enumerate(m.get_all("grid")))
         if not grids:
-            raise reader.at(m, sub).error("an emitter needs at least one 'grid' block (where "
-                                          "its particles appear)")
+            raise reader.at(m, sub).error(
+                "an emitter needs at least one 'grid' block (where its particles appear)"
+            )
         init = []
         init_node = m.get("initializer")
         if init_node is not None:
-            im = reader.mapping(init_node, f"{sub}.initializer",
-                                {n: None for n in sorted(field_names)})
+            im = reader.mapping(
+                init_node, f"{sub}.initializer", {n: None for n in sorted(field_names)}
+            )
             for name, value in im.items:
                 init.append((name, reader.sfl(value, f"{sub}.initializer.{name}")))
         out.append(EmitterDecl(text, grids, tuple(init), reader.at(m, sub)))
@@ -620,12 +717,14 @@ def _emitters(reader: _Reader, nodes, path, field_names: set[str]) -> tuple[Emit
 def _initial_condition(reader: _Reader, node, path) -> InitialCondition:
     m = reader.mapping(node, path, {"file": None, "frame": None})
     if m.get("file") is None:
-        raise reader.at(m, path).error("initial_condition needs 'file' (a .vtk or .h5 written "
-                                       "by nauticle-jax)")
+        raise reader.at(m, path).error(
+            "initial_condition needs 'file' (a .vtk or .h5 written by nauticle-jax)"
+        )
     p = reader.file_path(m.get("file"), f"{path}.file")
     if p.suffix.lower() not in (".vtk", ".h5", ".hdf5"):
-        raise reader.at(m, path).error(f"cannot hot-start from '{p.name}': expected a .vtk or "
-                                       ".h5 file written by nauticle-jax")
+        raise reader.at(m, path).error(
+            f"cannot hot-start from '{p.name}': expected a .vtk or .h5 file written by nauticle-jax"
+        )
     frame = m.get("frame")
     frame_no = None
     if frame is not None:
@@ -634,7 +733,8 @@ def _initial_condition(reader: _Reader, node, path) -> InitialCondition:
             frame_no = int(text)
         except ValueError:
             raise reader.at(frame, f"{path}.frame").error(
-                f"frame must be an integer (negative counts from the end), got '{text}'") from None
+                f"frame must be an integer (negative counts from the end), got '{text}'"
+            ) from None
     return InitialCondition(p, frame_no, reader.at(m, path))
 
 
@@ -645,41 +745,72 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
     root = reader.mapping(tree, "(top level)", {"simulation": None})
     if root.get("simulation") is None:
         raise reader.at(root, "(top level)").error("a scene file starts with 'simulation:'")
-    sim_keys: dict[str, str | None] = {"initial_condition": None, "case": None,
-                                       "parameter_space": None, "output": None, "sink": None,
-                                       "emitter": None}
+    sim_keys: dict[str, str | None] = {
+        "initial_condition": None,
+        "case": None,
+        "parameter_space": None,
+        "output": None,
+        "sink": None,
+        "emitter": None,
+    }
     sim_keys.update(NOT_SUPPORTED_SIMULATION)
-    sim = reader.mapping(root.get("simulation"), "simulation", sim_keys,
-                         repeatable={"output", "sink", "emitter"})
+    sim = reader.mapping(
+        root.get("simulation"), "simulation", sim_keys, repeatable={"output", "sink", "emitter"}
+    )
     ic_node = sim.get("initial_condition")
-    initial = None if ic_node is None else _initial_condition(
-        reader, ic_node, "simulation.initial_condition")
+    initial = (
+        None
+        if ic_node is None
+        else _initial_condition(reader, ic_node, "simulation.initial_condition")
+    )
     case_node = sim.get("case")
     if case_node is None:
         raise reader.at(sim, "simulation").error(
             "'simulation.case' is missing",
-            hint="a scene needs simulation.case with a workspace and equations")
-    case = reader.mapping(case_node, "simulation.case", {"workspace": None, "equations": None,
-                                                         "integrate": None})
-    ws = reader.mapping(case.get("workspace"), "simulation.case.workspace",
-                        {"constants": None, "variables": None, "particle_system": None,
-                         "fields": None})
+            hint="a scene needs simulation.case with a workspace and equations",
+        )
+    case = reader.mapping(
+        case_node, "simulation.case", {"workspace": None, "equations": None, "integrate": None}
+    )
+    ws = reader.mapping(
+        case.get("workspace"),
+        "simulation.case.workspace",
+        {"constants": None, "variables": None, "particle_system": None, "fields": None},
+    )
     reserved = reserved | BUILTIN_SYMBOLS | SECTION_NAMES
     taken: dict[str, str] = {}
-    constants = _definitions(reader, ws.get("constants"), "simulation.case.workspace.constants",
-                             reserved, taken, "a constant")
+    constants = _definitions(
+        reader,
+        ws.get("constants"),
+        "simulation.case.workspace.constants",
+        reserved,
+        taken,
+        "a constant",
+    )
     for c in constants:
         if c.name == "dt":
-            raise c.at.error("'dt' must be declared under variables, not constants",
-                             hint="the time step is a variable: equations may assign it")
-    variables = _definitions(reader, ws.get("variables"), "simulation.case.workspace.variables",
-                             reserved, taken, "a variable")
+            raise c.at.error(
+                "'dt' must be declared under variables, not constants",
+                hint="the time step is a variable: equations may assign it",
+            )
+    variables = _definitions(
+        reader,
+        ws.get("variables"),
+        "simulation.case.workspace.variables",
+        reserved,
+        taken,
+        "a variable",
+    )
     domain, grids, capacity = None, (), None
     ps_node = ws.get("particle_system")
     if ps_node is not None:
         ps_path = "simulation.case.workspace.particle_system"
-        ps = reader.mapping(ps_node, ps_path, {"domain": None, "grid": None, "capacity": None,
-                                               "springs": "bonded springs"}, repeatable={"grid"})
+        ps = reader.mapping(
+            ps_node,
+            ps_path,
+            {"domain": None, "grid": None, "capacity": None, "springs": "bonded springs"},
+            repeatable={"grid"},
+        )
         if ps.get("capacity") is not None:
             capacity = reader.sfl(ps.get("capacity"), f"{ps_path}.capacity")
         if ps.get("domain") is None:
@@ -689,19 +820,28 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
         grids = tuple(_grid(reader, g, f"{ps_path}.grid[{i}]") for i, g in enumerate(grid_nodes))
         if not grids and initial is None:
             raise reader.at(ps, ps_path).error(
-                "the particle system has no 'grid' block, so there are no particles")
-    fields = _fields(reader, ws.get("fields"), "simulation.case.workspace.fields", reserved,
-                     taken)
+                "the particle system has no 'grid' block, so there are no particles"
+            )
+    fields = _fields(reader, ws.get("fields"), "simulation.case.workspace.fields", reserved, taken)
     if fields and domain is None:
         raise reader.at(ws, "simulation.case.workspace").error(
-            "fields need particles: add a particle_system with a domain and a grid")
+            "fields need particles: add a particle_system with a domain and a grid"
+        )
     equations = _equations(reader, case.get("equations"), "simulation.case.equations")
     integrate = None
     if case.get("integrate") is not None:
-        integrate = _integrate(reader, case.get("integrate"), "simulation.case.integrate",
-                               {e.name for e in equations} |
-                               {eq.name for block in equations if isinstance(block, IterateDecl)
-                                for eq in block.equations})
+        integrate = _integrate(
+            reader,
+            case.get("integrate"),
+            "simulation.case.integrate",
+            {e.name for e in equations}
+            | {
+                eq.name
+                for block in equations
+                if isinstance(block, IterateDecl)
+                for eq in block.equations
+            },
+        )
     pkeys = {k: None for k in PARAMETER_DEFAULTS}
     params: dict[str, Text] = {}
     pnode = sim.get("parameter_space")
@@ -710,19 +850,35 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
         for k, v in pm.items:
             params[k] = reader.sfl(v, f"simulation.parameter_space.{k}")
     for k, default in PARAMETER_DEFAULTS.items():
-        params.setdefault(k, Text(parse(default), Located(fname, None,
-                                                          f"simulation.parameter_space.{k}")))
+        params.setdefault(
+            k, Text(parse(default), Located(fname, None, f"simulation.parameter_space.{k}"))
+        )
     outputs = _outputs(reader, sim.get_all("output"), "simulation.output")
     sinks = _sinks(reader, sim.get_all("sink"), "simulation.sink")
-    emitters = _emitters(reader, sim.get_all("emitter"), "simulation.emitter",
-                         {f.name for f in fields})
+    emitters = _emitters(
+        reader, sim.get_all("emitter"), "simulation.emitter", {f.name for f in fields}
+    )
     if (sinks or emitters) and domain is None:
         raise reader.at(sim, "simulation").error(
-            "sinks and emitters need particles: add a particle_system with a domain")
-    return Case(file=file, text=text, constants=constants, variables=variables, domain=domain,
-                grids=grids, fields=fields, equations=equations, parameters=params,
-                outputs=outputs, initial_condition=initial, integrate=integrate,
-                capacity=capacity, sinks=sinks, emitters=emitters)
+            "sinks and emitters need particles: add a particle_system with a domain"
+        )
+    return Case(
+        file=file,
+        text=text,
+        constants=constants,
+        variables=variables,
+        domain=domain,
+        grids=grids,
+        fields=fields,
+        equations=equations,
+        parameters=params,
+        outputs=outputs,
+        initial_condition=initial,
+        integrate=integrate,
+        capacity=capacity,
+        sinks=sinks,
+        emitters=emitters,
+    )
 
 
 def load_case(path: str | Path, reserved: set[str] | None = None) -> Case:

@@ -25,8 +25,10 @@ def _parse_sets(items: list[str] | None) -> dict[str, str]:
     out = {}
     for item in items or []:
         if "=" not in item:
-            raise CaseError(f"--set expects NAME=VALUE, got '{item}'",
-                            hint="e.g. --set nu=0.01 or --set simulated_time=0.5")
+            raise CaseError(
+                f"--set expects NAME=VALUE, got '{item}'",
+                hint="e.g. --set nu=0.01 or --set simulated_time=0.5",
+            )
         name, value = item.split("=", 1)
         if not name.strip() or not value.strip():
             raise CaseError(f"--set expects NAME=VALUE, got '{item}'")
@@ -44,17 +46,28 @@ class _Progress:
     """A rich progress bar: simulated time, steps per second, ETA; plus a run.log line per frame."""
 
     def __init__(self, simulated_time: float, log: Path | None, quiet: bool):
-        from rich.progress import (BarColumn, Progress, TextColumn, TimeElapsedColumn,
-                                   TimeRemainingColumn)
+        from rich.progress import (
+            BarColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         self.quiet = quiet
         self.log = log.open("a") if log else None
         self.bar = None
         if not quiet:
-            self.bar = Progress(TextColumn("[bold]t = {task.completed:.4g} / {task.total:.4g}"),
-                                BarColumn(), TextColumn("{task.fields[rate]}"),
-                                TextColumn("elapsed"), TimeElapsedColumn(), TextColumn("ETA"),
-                                TimeRemainingColumn(), transient=False)
+            self.bar = Progress(
+                TextColumn("[bold]t = {task.completed:.4g} / {task.total:.4g}"),
+                BarColumn(),
+                TextColumn("{task.fields[rate]}"),
+                TextColumn("elapsed"),
+                TimeElapsedColumn(),
+                TextColumn("ETA"),
+                TimeRemainingColumn(),
+                transient=False,
+            )
             self.bar.start()
             self.task = self.bar.add_task("run", total=max(simulated_time, 1e-300), rate="")
 
@@ -63,21 +76,27 @@ class _Progress:
         if self.bar is not None:
             self.bar.update(self.task, completed=info.time, rate=f"{rate:,.0f} steps/s")
         if info.left and self.bar is not None:
-            self.bar.console.print(f"t = {info.time:.6g}: {info.left} particle(s) left through a "
-                                   f"cutoff boundary ({info.alive} alive)")
+            self.bar.console.print(
+                f"t = {info.time:.6g}: {info.left} particle(s) left through a "
+                f"cutoff boundary ({info.alive} alive)"
+            )
         for block, steps in info.unconverged.items():
-            line = (f"t = {info.time:.6g}: iterate block '{block}' reached max_iterations "
-                    f"without meeting its condition in {steps} of this frame's {info.steps} steps")
+            line = (
+                f"t = {info.time:.6g}: iterate block '{block}' reached max_iterations "
+                f"without meeting its condition in {steps} of this frame's {info.steps} steps"
+            )
             if self.bar is not None:
                 self.bar.console.print(f"[yellow]warning:[/yellow] {line}")
             if self.log is not None:
                 self.log.write(f"warning: {line}\n")
         if self.log is not None:
-            self.log.write(f"frame {info.index:6d}  t = {info.time:.9g}  steps {info.steps:8d}  "
-                           f"total {info.total_steps:10d}  {rate:12.1f} steps/s  "
-                           f"{info.elapsed:10.2f} s"
-                           + (f"  alive {info.alive} (left {info.left})" if info.alive is not None
-                              else "") + "\n")
+            self.log.write(
+                f"frame {info.index:6d}  t = {info.time:.9g}  steps {info.steps:8d}  "
+                f"total {info.total_steps:10d}  {rate:12.1f} steps/s  "
+                f"{info.elapsed:10.2f} s"
+                + (f"  alive {info.alive} (left {info.left})" if info.alive is not None else "")
+                + "\n"
+            )
             self.log.flush()
 
     def close(self) -> None:
@@ -101,11 +120,15 @@ def cmd_run(args) -> int:
     seconds = time.perf_counter() - started
     n = max(scene.plan.n, 1)
     rate = result.steps / result.seconds if result.seconds > 0 else float("nan")
-    print(f"done: {result.frames} frames, {result.steps} steps in {seconds:.2f} s "
-          f"({rate:,.0f} steps/s, {rate * n:,.0f} particle-steps/s); output in {out}")
+    print(
+        f"done: {result.frames} frames, {result.steps} steps in {seconds:.2f} s "
+        f"({rate:,.0f} steps/s, {rate * n:,.0f} particle-steps/s); output in {out}"
+    )
     for block, steps in result.unconverged.items():
-        print(f"warning: iterate block '{block}' did not converge in {steps} of the run's steps "
-              "(it stopped at max_iterations)")
+        print(
+            f"warning: iterate block '{block}' did not converge in {steps} of the run's steps "
+            "(it stopped at max_iterations)"
+        )
     return 0
 
 
@@ -113,8 +136,9 @@ def cmd_check(args) -> int:
     scene = _load(args)
     scene.check()
     plan = scene.plan
-    print(f"{args.scene}: OK ({plan.n} particles, {len(plan.equations)} equations, "
-          f"{plan.dt_mode} dt)")
+    print(
+        f"{args.scene}: OK ({plan.n} particles, {len(plan.equations)} equations, {plan.dt_mode} dt)"
+    )
     return 0
 
 
@@ -144,23 +168,29 @@ def cmd_sweep(args) -> int:
     for item in args.param or []:
         if "=" not in item:
             from .errors import CaseError
+
             raise CaseError(f"--param expects NAME=START:STOP:COUNT or NAME=a,b,c, got '{item}'")
         name, text = item.split("=", 1)
         grid[name.strip()] = parse_values(name.strip(), text)
     if not grid:
         from .errors import CaseError
+
         raise CaseError("nauticle sweep needs at least one --param NAME=START:STOP:COUNT")
     result = sweep(scene, grid, outputs=args.output, chunk=args.chunk)
-    out = Path(args.output_dir) if args.output_dir else Path.cwd() / f"{Path(args.scene).stem}_sweep"
+    out = (
+        Path(args.output_dir) if args.output_dir else Path.cwd() / f"{Path(args.scene).stem}_sweep"
+    )
     paths = result.save(out, plot=not args.no_plot)
     cols, rows = result.table()
     print("  ".join(f"{c:>12}" for c in cols))
     for row in rows:
         print("  ".join(f"{x:>12.6g}" for x in row))
     bad = int(result.diverged.sum())
-    print(f"done: {len(rows)} runs in {result.seconds:.1f} s ({result.chunks} chunk(s), "
-          f"{result.devices} device(s)){f', {bad} diverged' if bad else ''}; "
-          f"wrote {', '.join(str(p) for p in paths.values())}")
+    print(
+        f"done: {len(rows)} runs in {result.seconds:.1f} s ({result.chunks} chunk(s), "
+        f"{result.devices} device(s)){f', {bad} diverged' if bad else ''}; "
+        f"wrote {', '.join(str(p) for p in paths.values())}"
+    )
     return 0
 
 
@@ -178,8 +208,9 @@ def cmd_fit(args) -> int:
         try:
             initial[name.strip()] = float(value) if value.strip() else None
         except ValueError:
-            raise CaseError(f"--param {name}: the initial value '{value}' is not a number") \
-                from None
+            raise CaseError(
+                f"--param {name}: the initial value '{value}' is not a number"
+            ) from None
     if not initial:
         raise CaseError("nauticle fit needs at least one --param NAME[=INITIAL]")
     target = read_target(args.target, column=args.target_column, dataset=args.target_dataset)
@@ -187,83 +218,152 @@ def cmd_fit(args) -> int:
 
     def progress(row):
         values = "  ".join(f"{k} = {v:.8g}" for k, v in row["params"].items())
-        print(f"iter {row['iteration']:4d}  loss {row['loss']:.6e}  |grad| "
-              f"{row['grad_norm']:.3e}  {values}", flush=True)
+        print(
+            f"iter {row['iteration']:4d}  loss {row['loss']:.6e}  |grad| "
+            f"{row['grad_norm']:.3e}  {values}",
+            flush=True,
+        )
 
-    result = fit(scene, initial, target, args.observable, optimizer=args.optimizer,
-                 steps=args.steps, lr=args.lr, tol=args.tol, dt=args.dt, checkpoint=checkpoint,
-                 window=args.window, progress=progress)
+    result = fit(
+        scene,
+        initial,
+        target,
+        args.observable,
+        optimizer=args.optimizer,
+        steps=args.steps,
+        lr=args.lr,
+        tol=args.tol,
+        dt=args.dt,
+        checkpoint=checkpoint,
+        window=args.window,
+        progress=progress,
+    )
     out = Path(args.output_dir) if args.output_dir else Path.cwd() / f"{Path(args.scene).stem}_fit"
     paths = result.save(out, plot=not args.no_plot)
     fitted = ", ".join(f"{k} = {v:.8g}" for k, v in result.values.items())
-    print(f"{'converged' if result.converged else 'not converged'} ({result.message}) after "
-          f"{len(result.history) - 1} iterations in {result.seconds:.1f} s: {fitted}; wrote "
-          f"{', '.join(str(p) for p in paths.values())}")
+    print(
+        f"{'converged' if result.converged else 'not converged'} ({result.message}) after "
+        f"{len(result.history) - 1} iterations in {result.seconds:.1f} s: {fitted}; wrote "
+        f"{', '.join(str(p) for p in paths.values())}"
+    )
     return 0
 
 
 def _scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", help="scene file (YAML)")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override a constant, variable or parameter_space entry (repeatable)")
-    p.add_argument("--precision", choices=("single", "double"), default="double",
-                   help="float32 or float64 (default: double)")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="override a constant, variable or parameter_space entry (repeatable)",
+    )
+    p.add_argument(
+        "--precision",
+        choices=("single", "double"),
+        default="double",
+        help="float32 or float64 (default: double)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``nauticle``."""
     parser = argparse.ArgumentParser(
-        prog="nauticle", description="nauticle-jax: run particle scenes written in YAML + SFL.")
+        prog="nauticle", description="nauticle-jax: run particle scenes written in YAML + SFL."
+    )
     parser.add_argument("--version", action="version", version=f"nauticle-jax {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     p = sub.add_parser("run", help="run a scene, writing VTK frames, scene.h5 and series")
     _scene_args(p)
-    p.add_argument("-o", "--output", metavar="DIR",
-                   help="output folder (default: ./<scene name>_output)")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the run in DIR from its last checkpoint")
+    p.add_argument(
+        "-o", "--output", metavar="DIR", help="output folder (default: ./<scene name>_output)"
+    )
+    p.add_argument(
+        "--resume", action="store_true", help="continue the run in DIR from its last checkpoint"
+    )
     p.add_argument("--no-vtk", action="store_true", help="write scene.h5 only, no VTK files")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
-    p = sub.add_parser("sweep", help="run every combination of parameter values as one vmapped "
-                                     "program; write a table and a plot")
+    p = sub.add_parser(
+        "sweep",
+        help="run every combination of parameter values as one vmapped "
+        "program; write a table and a plot",
+    )
     _scene_args(p)
-    p.add_argument("--param", action="append", metavar="NAME=VALUES",
-                   help="a constant to sweep: START:STOP:COUNT, a,b,c or one value (repeatable; "
-                        "all combinations are run)")
-    p.add_argument("--output", action="append", metavar="EXPR",
-                   help="an SFL expression to report at the end (repeatable; default: every "
-                        "variable the equations write)")
-    p.add_argument("-o", "--output-dir", metavar="DIR",
-                   help="where to write sweep.h5, sweep.csv, sweep.png (default: "
-                        "./<scene name>_sweep)")
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUES",
+        help="a constant to sweep: START:STOP:COUNT, a,b,c or one value (repeatable; "
+        "all combinations are run)",
+    )
+    p.add_argument(
+        "--output",
+        action="append",
+        metavar="EXPR",
+        help="an SFL expression to report at the end (repeatable; default: every "
+        "variable the equations write)",
+    )
+    p.add_argument(
+        "-o",
+        "--output-dir",
+        metavar="DIR",
+        help="where to write sweep.h5, sweep.csv, sweep.png (default: ./<scene name>_sweep)",
+    )
     p.add_argument("--chunk", type=int, help="at most this many runs per vmapped call")
     p.add_argument("--no-plot", action="store_true", help="do not write sweep.png")
     p.set_defaults(func=cmd_sweep)
     p = sub.add_parser("fit", help="fit constants so that an observable follows a time series")
     _scene_args(p)
-    p.add_argument("--param", action="append", metavar="NAME[=INIT]",
-                   help="a constant to fit, with its starting value (repeatable)")
-    p.add_argument("--target", required=True, metavar="FILE",
-                   help="the time series: CSV/text (time, value columns) or HDF5")
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME[=INIT]",
+        help="a constant to fit, with its starting value (repeatable)",
+    )
+    p.add_argument(
+        "--target",
+        required=True,
+        metavar="FILE",
+        help="the time series: CSV/text (time, value columns) or HDF5",
+    )
     p.add_argument("--target-column", metavar="NAME|INDEX", help="value column of a CSV file")
-    p.add_argument("--target-dataset", metavar="PATH",
-                   help="dataset in an HDF5 target, e.g. frames/variables/E")
-    p.add_argument("--observable", required=True, metavar="EXPR",
-                   help="the SFL expression (one value) compared with the target")
+    p.add_argument(
+        "--target-dataset",
+        metavar="PATH",
+        help="dataset in an HDF5 target, e.g. frames/variables/E",
+    )
+    p.add_argument(
+        "--observable",
+        required=True,
+        metavar="EXPR",
+        help="the SFL expression (one value) compared with the target",
+    )
     p.add_argument("--optimizer", choices=("adam", "lbfgs"), default="lbfgs")
     p.add_argument("--steps", type=int, default=50, help="at most this many iterations")
     p.add_argument("--lr", type=float, default=0.05, help="Adam's learning rate (log scale)")
     p.add_argument("--tol", type=float, default=1e-6, help="relative loss change to stop at")
-    p.add_argument("--dt", type=float,
-                   help="a fixed time step (required when an equation assigns dt)")
-    p.add_argument("--window", type=int, metavar="RECORDS",
-                   help="stop gradients every RECORDS steps (truncated backpropagation)")
-    p.add_argument("--checkpoint", choices=("none", "step", "record"), default="step",
-                   help="jax.checkpoint every step (default) or record to bound memory; "
-                        "none stores every intermediate")
-    p.add_argument("-o", "--output-dir", metavar="DIR",
-                   help="where to write fit.json, fit_history.csv, fit.png")
+    p.add_argument(
+        "--dt", type=float, help="a fixed time step (required when an equation assigns dt)"
+    )
+    p.add_argument(
+        "--window",
+        type=int,
+        metavar="RECORDS",
+        help="stop gradients every RECORDS steps (truncated backpropagation)",
+    )
+    p.add_argument(
+        "--checkpoint",
+        choices=("none", "step", "record"),
+        default="step",
+        help="jax.checkpoint every step (default) or record to bound memory; "
+        "none stores every intermediate",
+    )
+    p.add_argument(
+        "-o",
+        "--output-dir",
+        metavar="DIR",
+        help="where to write fit.json, fit_history.csv, fit.png",
+    )
     p.add_argument("--no-plot", action="store_true")
     p.set_defaults(func=cmd_fit)
     p = sub.add_parser("check", help="validate a scene without running it")
@@ -290,8 +390,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return err.exit_code
     except KeyboardInterrupt:
-        print("interrupted: frames written so far are kept; continue with --resume",
-              file=sys.stderr)
+        print(
+            "interrupted: frames written so far are kept; continue with --resume", file=sys.stderr
+        )
         return EXIT_INTERRUPTED
 
 

@@ -24,11 +24,23 @@ class SceneContext(Context):
     neighbour machinery used by SPH and interaction operators (None if the scene needs none).
     """
 
-    def __init__(self, registry: Registry, dtype, n: int | None, *, fields: dict, variables: dict,
-                 history: dict, constants: dict[str, Val], builtins: dict[str, Val],
-                 key: jax.Array | None = None, alive: jax.Array | None = None,
-                 interactions: Any = None, symmetric: dict[str, bool] | None = None,
-                 per_particle: bool = False):
+    def __init__(
+        self,
+        registry: Registry,
+        dtype,
+        n: int | None,
+        *,
+        fields: dict,
+        variables: dict,
+        history: dict,
+        constants: dict[str, Val],
+        builtins: dict[str, Val],
+        key: jax.Array | None = None,
+        alive: jax.Array | None = None,
+        interactions: Any = None,
+        symmetric: dict[str, bool] | None = None,
+        per_particle: bool = False,
+    ):
         super().__init__(registry, dtype, n=n, per_particle=per_particle)
         self.fields = fields
         self.variables = variables
@@ -54,17 +66,27 @@ class SceneContext(Context):
             return super().symbol(name, node)
         raise UnknownSymbolError(
             f"'{name}' is not defined{did_you_mean(name, self.known_names())}",
-            start=node.span[0], end=node.span[1],
-            hint="declare it under constants, variables or fields in the workspace")
+            start=node.span[0],
+            end=node.span[1],
+            hint="declare it under constants, variables or fields in the workspace",
+        )
 
     def known_names(self) -> set[str]:
-        return (set(self.fields) | set(self.variables) | set(self.constants) | set(self.builtins)
-                | set(self.registry.constants))
+        return (
+            set(self.fields)
+            | set(self.variables)
+            | set(self.constants)
+            | set(self.builtins)
+            | set(self.registry.constants)
+        )
 
     def previous(self, name: str, node: Name) -> Val:
         if name not in self.history:
-            raise SFLArgumentError(f"'{name}' has no previous level: it is not a field or "
-                                   "variable", start=node.span[0], end=node.span[1])
+            raise SFLArgumentError(
+                f"'{name}' has no previous level: it is not a field or variable",
+                start=node.span[0],
+                end=node.span[1],
+            )
         return Val(self.history[name], name in self.fields)
 
     def random_key(self) -> jax.Array:
@@ -77,8 +99,17 @@ class SceneContext(Context):
         return self._alive
 
 
-def builtin_symbols(n: int, dim: int | None, dtype, gid: np.ndarray | None, *,
-                    alive=None, write_case=None, substeps=None, all_steps=None) -> dict[str, Val]:
+def builtin_symbols(
+    n: int,
+    dim: int | None,
+    dtype,
+    gid: np.ndarray | None,
+    *,
+    alive=None,
+    write_case=None,
+    substeps=None,
+    all_steps=None,
+) -> dict[str, Val]:
     """``id``, ``gid``, ``numparticles``, ``write_case``, ``substeps``, ``all_steps``, ``e_i``..."""
     from .hostcontext import unit_vectors
 
@@ -90,8 +121,11 @@ def builtin_symbols(n: int, dim: int | None, dtype, gid: np.ndarray | None, *,
         out["numparticles"] = Val(np.asarray(n, dtype=dtype))
     else:
         out["numparticles"] = Val(jnp.sum(alive).astype(dtype))
-    for name, value in (("write_case", write_case), ("substeps", substeps),
-                        ("all_steps", all_steps)):
+    for name, value in (
+        ("write_case", write_case),
+        ("substeps", substeps),
+        ("all_steps", all_steps),
+    ):
         if value is not None:
             out[name] = Val(jnp.asarray(value).astype(dtype))
     for name, vec in unit_vectors(dim, dtype).items():

@@ -20,29 +20,42 @@ def describe_plan(scene) -> str:
     if plan.n:
         d = plan.domain
         box = " x ".join(f"[{lo:g}, {hi:g})" for lo, hi in zip(d.lower, d.upper))
-        lines.append(f"  particles: {plan.n} in {plan.dim}-D; domain {box}; boundaries "
-                     f"{'|'.join(d.boundary)}; cell size {'|'.join(f'{c:g}' for c in plan.cell_size)}")
+        lines.append(
+            f"  particles: {plan.n} in {plan.dim}-D; domain {box}; boundaries "
+            f"{'|'.join(d.boundary)}; cell size {'|'.join(f'{c:g}' for c in plan.cell_size)}"
+        )
     else:
         lines.append("  particles: none (variables only)")
     lines.append(f"  precision: {plan.dtype}")
     if plan.population:
         from .plan import EmitterPlan, SinkPlan
 
-        blocks = [f"sink where {b.condition}" if isinstance(b, SinkPlan) else
-                  f"emitter of {b.count} particles when {b.condition}"
-                  for b in plan.schedule if isinstance(b, (SinkPlan, EmitterPlan))]
-        lines.append(f"  particles come and go: {plan.capacity} slots (alive mask, carried "
-                     f"id and gid); at the start of every step: {_list(blocks)}")
+        blocks = [
+            f"sink where {b.condition}"
+            if isinstance(b, SinkPlan)
+            else f"emitter of {b.count} particles when {b.condition}"
+            for b in plan.schedule
+            if isinstance(b, (SinkPlan, EmitterPlan))
+        ]
+        lines.append(
+            f"  particles come and go: {plan.capacity} slots (alive mask, carried "
+            f"id and gid); at the start of every step: {_list(blocks)}"
+        )
     frames = output_times(plan.simulated_time, plan.print_interval)
     if plan.dt_mode == "fixed":
-        lines.append(f"  time step: fixed dt = {plan.dt:g} (lax.scan of a known step count; "
-                     "differentiable)")
+        lines.append(
+            f"  time step: fixed dt = {plan.dt:g} (lax.scan of a known step count; differentiable)"
+        )
     else:
         who = [e.name for e in plan.equations if e.lhs == "dt"]
-        lines.append(f"  time step: variable dt, assigned by equation {_list(who)} "
-                     "(a while-loop per frame; forward only)")
-    lines.append(f"  schedule: simulated_time {plan.simulated_time:g}, output every "
-                 f"{plan.print_interval:g} -> {len(frames)} frames after the initial one")
+        lines.append(
+            f"  time step: variable dt, assigned by equation {_list(who)} "
+            "(a while-loop per frame; forward only)"
+        )
+    lines.append(
+        f"  schedule: simulated_time {plan.simulated_time:g}, output every "
+        f"{plan.print_interval:g} -> {len(frames)} frames after the initial one"
+    )
     lines.append(f"  constants: static (decide shapes/steps): {_list(plan.static_constants)}")
     lines.append(f"             parameters (array leaves in params): {_list(plan.param_names)}")
     if plan.derived_constants:
@@ -52,14 +65,18 @@ def describe_plan(scene) -> str:
     lines.append(f"  fields carried through the loop: {_list(carried)}")
     lines.append(f"  fields never written (computed once per frame, not carried): {_list(frozen)}")
     if plan.n:
-        lines.append(f"  positions r: {'assigned (particles move)' if plan.r_assigned else 'never assigned (fixed)'}")
+        lines.append(
+            f"  positions r: {'assigned (particles move)' if plan.r_assigned else 'never assigned (fixed)'}"
+        )
     vars_ = [f"{v.name}{' (written)' if v.written else ''}" for v in plan.variables]
     lines.append(f"  variables: {_list(vars_)}")
     lines.append(f"  one-level history kept for: {_list(plan.history)}")
     if plan.integrate is not None:
         ip = plan.integrate
-        lines.append(f"  integrate: {ip.scheme} ({len(ip.tableau[1])} stages per step)"
-                     + (f", clock {ip.time}" if ip.time else ""))
+        lines.append(
+            f"  integrate: {ip.scheme} ({len(ip.tableau[1])} stages per step)"
+            + (f", clock {ip.time}" if ip.time else "")
+        )
         for e in ip.stage:
             lines.append(f"    stage  {e.name}: {e.lhs} = {e.rhs}")
         for r in ip.rates:
@@ -73,26 +90,34 @@ def describe_plan(scene) -> str:
         lines.append(f"  kernels: {_list(_kernel_names(scene))}")
     else:
         lines.append("  neighbours: not needed (no neighbour list is built)")
-    lines.append(f"  random numbers: {'yes (PRNG key carried, seed ' + str(plan.seed) + ')' if plan.random else 'no'}")
+    lines.append(
+        f"  random numbers: {'yes (PRNG key carried, seed ' + str(plan.seed) + ')' if plan.random else 'no'}"
+    )
     printed = [f.name for f in plan.fields if f.printable]
-    lines.append(f"  output per frame: VTK ({plan.output_format}) + HDF5; fields written: "
-                 f"{_list((['r'] if plan.n else []) + printed)}")
+    lines.append(
+        f"  output per frame: VTK ({plan.output_format}) + HDF5; fields written: "
+        f"{_list((['r'] if plan.n else []) + printed)}"
+    )
     for o in plan.outputs:
         lines.append(f"  series '{o.file}': time {o.time}, data {o.data}, when {o.condition}")
-    lines.append("  equations (every step" + (", after the integration" if plan.integrate else "")
-                 + "):")
+    lines.append(
+        "  equations (every step" + (", after the integration" if plan.integrate else "") + "):"
+    )
     from .plan import EquationPlan, IteratePlan
 
     i = 0
     for block in plan.schedule:
         if not isinstance(block, (EquationPlan, IteratePlan)):
             continue
-        body, indent = (block.body, "      ") if isinstance(block, IteratePlan) else \
-            ((block,), "    ")
+        body, indent = (
+            (block.body, "      ") if isinstance(block, IteratePlan) else ((block,), "    ")
+        )
         if isinstance(block, IteratePlan):
-            lines.append(f"    iterate {block.name}: repeat until {block.until} (at most "
-                         f"{block.max_iterations} passes; a lax.while_loop, a masked scan "
-                         "when differentiated)")
+            lines.append(
+                f"    iterate {block.name}: repeat until {block.until} (at most "
+                f"{block.max_iterations} passes; a lax.while_loop, a masked scan "
+                "when differentiated)"
+            )
         for e in body:
             i += 1
             cond = f"   [if {e.condition}]" if e.condition is not None else ""
@@ -133,9 +158,11 @@ def describe_functions(registry: Registry) -> str:
     lines.append("constants:")
     for c in registry.constants.values():
         lines.append(f"  {c.name:<34} {'':<10} {c.doc}")
-    lines.append("symbols of every scene: r (positions), id, gid, numparticles, dt, write_case, "
-                 "substeps, all_steps, periodic_jump (wraps per axis), e_i/e_j/e_k (basis "
-                 "vectors)")
+    lines.append(
+        "symbols of every scene: r (positions), id, gid, numparticles, dt, write_case, "
+        "substeps, all_steps, periodic_jump (wraps per axis), e_i/e_j/e_k (basis "
+        "vectors)"
+    )
     if registry.unsupported:
         lines.append("not available: " + ", ".join(sorted(registry.unsupported)))
     return "\n".join(lines)

@@ -10,15 +10,29 @@ from __future__ import annotations
 
 from sfl.errors import NauticleError, SFLError
 
-__all__ = ["NauticleError", "SFLError", "CaseError", "CapacityError", "DivergenceError",
-           "StaticParameterError", "ResumeError", "GradientError"]
+__all__ = [
+    "NauticleError",
+    "SFLError",
+    "CaseError",
+    "CapacityError",
+    "DivergenceError",
+    "StaticParameterError",
+    "ResumeError",
+    "GradientError",
+]
 
 
 class CaseError(NauticleError):
     """Something wrong in a scene file (structure, types, values, referenced files)."""
 
-    def __init__(self, message: str, file: str | None = None, line: int | None = None,
-                 path: str | None = None, hint: str | None = None):
+    def __init__(
+        self,
+        message: str,
+        file: str | None = None,
+        line: int | None = None,
+        path: str | None = None,
+        hint: str | None = None,
+    ):
         super().__init__(message)
         self.message, self.file, self.line, self.path, self.hint = message, file, line, path, hint
 
@@ -60,8 +74,15 @@ class DivergenceError(NauticleError):
 
     exit_code = 3
 
-    def __init__(self, step: int | None, time: float | None, field: str, particle: int | None,
-                 detail: str = "", saved: str | None = None):
+    def __init__(
+        self,
+        step: int | None,
+        time: float | None,
+        field: str,
+        particle: int | None,
+        detail: str = "",
+        saved: str | None = None,
+    ):
         self.step, self.time, self.field, self.particle = step, time, field, particle
         self.detail, self.saved = detail, saved
         super().__init__(self.render())
@@ -76,10 +97,13 @@ class DivergenceError(NauticleError):
         if self.time is not None:
             when.append(f"t = {self.time:.6g}")
         text = f"Divergence: {where} became NaN or infinite" + (
-            f" ({', '.join(when)})" if when else "")
+            f" ({', '.join(when)})" if when else ""
+        )
         if self.detail:
             text += f"\n  {self.detail}"
         if self.saved:
             text += f"\n  frames written so far are kept; the last good state is in {self.saved}"
-            text += "\n  fix the scene (a smaller dt, a stabilising term) and continue with --resume"
+            text += (
+                "\n  fix the scene (a smaller dt, a stabilising term) and continue with --resume"
+            )
         return text

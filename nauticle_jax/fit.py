@@ -18,9 +18,9 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import jax
 import jax.numpy as jnp
@@ -28,8 +28,13 @@ import numpy as np
 
 from . import xla
 from .errors import CaseError, GradientError
-from .rollout import (Rollout, first_nonfinite_gradient, fixed_dt_form, interpolate,
-                      overflow_as_capacity_error)
+from .rollout import (
+    Rollout,
+    first_nonfinite_gradient,
+    fixed_dt_form,
+    interpolate,
+    overflow_as_capacity_error,
+)
 from .sweep import _scene_with_leaves
 
 
@@ -42,8 +47,9 @@ class Target:
     source: str = ""
 
 
-def read_target(path: str | Path, column: str | int | None = None,
-                dataset: str | None = None) -> Target:
+def read_target(
+    path: str | Path, column: str | int | None = None, dataset: str | None = None
+) -> Target:
     """A time series from a CSV/text table (time in the first column) or an HDF5 file.
 
     Text: comma- or whitespace-separated, an optional header line naming the columns;
@@ -56,10 +62,12 @@ def read_target(path: str | Path, column: str | int | None = None,
         raise CaseError(f"target file '{path}' does not exist")
     if path.suffix.lower() in (".h5", ".hdf5"):
         import h5py
+
         with h5py.File(path, "r") as f:
             if dataset is None:
-                raise CaseError(f"{path}: name the series with --target-dataset, e.g. "
-                                "frames/variables/E")
+                raise CaseError(
+                    f"{path}: name the series with --target-dataset, e.g. frames/variables/E"
+                )
             if dataset not in f:
                 raise CaseError(f"{path} has no dataset '{dataset}'")
             values = np.asarray(f[dataset][...], dtype=float)
@@ -94,8 +102,10 @@ def read_target(path: str | Path, column: str | int | None = None,
         index = int(column)
     else:
         if header is None or column not in header:
-            raise CaseError(f"target file '{path}' has no column '{column}'"
-                            + (f"; columns: {header}" if header else " (it has no header)"))
+            raise CaseError(
+                f"target file '{path}' has no column '{column}'"
+                + (f"; columns: {header}" if header else " (it has no header)")
+            )
         index = header.index(column)
     return _clean(table[:, 0], table[:, index], str(path))
 
@@ -129,16 +139,29 @@ class FitResult:
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         paths = {"json": folder / "fit.json", "csv": folder / "fit_history.csv"}
-        paths["json"].write_text(json.dumps({
-            "parameters": self.names, "initial": self.initial, "fitted": self.values,
-            "converged": self.converged, "message": self.message, "seconds": self.seconds,
-            "iterations": len(self.history), "final_loss": self.history[-1]["loss"]
-            if self.history else None}, indent=2))
+        paths["json"].write_text(
+            json.dumps(
+                {
+                    "parameters": self.names,
+                    "initial": self.initial,
+                    "fitted": self.values,
+                    "converged": self.converged,
+                    "message": self.message,
+                    "seconds": self.seconds,
+                    "iterations": len(self.history),
+                    "final_loss": self.history[-1]["loss"] if self.history else None,
+                },
+                indent=2,
+            )
+        )
         with paths["csv"].open("w") as fh:
             fh.write("iteration,loss,grad_norm," + ",".join(self.names) + "\n")
             for h in self.history:
-                fh.write(f"{h['iteration']},{h['loss']!r},{h['grad_norm']!r},"
-                         + ",".join(repr(h['params'][n]) for n in self.names) + "\n")
+                fh.write(
+                    f"{h['iteration']},{h['loss']!r},{h['grad_norm']!r},"
+                    + ",".join(repr(h["params"][n]) for n in self.names)
+                    + "\n"
+                )
         if plot:
             paths["png"] = self.plot(folder / "fit.png")
         return paths
@@ -151,8 +174,9 @@ class FitResult:
         import matplotlib.pyplot as plt
 
         fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.6))
-        a.semilogy([h["iteration"] for h in self.history], [h["loss"] for h in self.history],
-                   "o-", ms=3)
+        a.semilogy(
+            [h["iteration"] for h in self.history], [h["loss"] for h in self.history], "o-", ms=3
+        )
         a.set_xlabel("iteration")
         a.set_ylabel("loss")
         if self.target is not None and self.model_times is not None:
@@ -168,10 +192,22 @@ class FitResult:
         return Path(path)
 
 
-def fit(scene, initial: dict[str, float | None], target: Target, observable: str, *,
-        optimizer: str = "adam", steps: int = 100, lr: float = 0.05, tol: float = 1e-6,
-        gtol: float = 1e-10, dt: float | None = None, checkpoint: str | None = "step",
-        window: int | None = None, progress: Callable[[dict], None] | None = None) -> FitResult:
+def fit(
+    scene,
+    initial: dict[str, float | None],
+    target: Target,
+    observable: str,
+    *,
+    optimizer: str = "adam",
+    steps: int = 100,
+    lr: float = 0.05,
+    tol: float = 1e-6,
+    gtol: float = 1e-10,
+    dt: float | None = None,
+    checkpoint: str | None = "step",
+    window: int | None = None,
+    progress: Callable[[dict], None] | None = None,
+) -> FitResult:
     """Fit scene parameters so that ``observable`` follows ``target`` (see module docstring).
 
     ``initial`` maps parameter names to starting values (None: the scene's value).
@@ -189,23 +225,29 @@ def fit(scene, initial: dict[str, float | None], target: Target, observable: str
     if dt is None and scene.plan.dt_mode == "variable":
         Rollout(scene, steps=1, observables=[observable])  # raises the variable-dt advice
     if dt is not None and dt != scene.plan.dt:
-        scene = fixed_dt_form(scene, dt)               # built once, before any tracing
+        scene = fixed_dt_form(scene, dt)  # built once, before any tracing
     step_dt = scene.plan.dt
     data_all = jnp.asarray(target.values, dtype)
     scale = jnp.maximum(jnp.mean(data_all**2), jnp.finfo(dtype).tiny)
     rollouts: dict[int, tuple] = {}
+    n_points = len(target.times)
 
     def rollout_for(points: int):
         """A rollout just long enough for the first ``points`` target values (cached)."""
         if points not in rollouts:
             t_max = float(target.times[points - 1])
             n_steps = max(1, int(math.ceil(t_max / step_dt - 1e-9)))
-            roll = Rollout(scene, steps=n_steps, observables={"y": observable},
-                           checkpoint=checkpoint, window=window)
+            roll = Rollout(
+                scene,
+                steps=n_steps,
+                observables={"y": observable},
+                checkpoint=checkpoint,
+                window=window,
+            )
             rollouts[points] = (roll, np.concatenate([[0.0], roll.times]))
         return rollouts[points]
 
-    def series(p, points=len(target.times)):
+    def series(p, points=n_points):
         roll, _ = rollout_for(points)
         y0 = jnp.asarray(roll.observe(p, roll.initial_state(p))["y"], dtype)
         ys = roll(p)["y"].reshape(-1)
@@ -217,15 +259,14 @@ def fit(scene, initial: dict[str, float | None], target: Target, observable: str
             p[n] = jnp.exp(theta[n]) if log_scale[n] else theta[n]
         return p
 
-    def loss_upto(theta, points=len(target.times)):
+    def loss_upto(theta, points=n_points):
         """Relative squared error over the first ``points`` target values."""
         _, times = rollout_for(points)
         model = interpolate(times, series(to_params(theta), points), target.times[:points])
         return jnp.sum((model - data_all[:points]) ** 2) / (len(target.times) * scale)
 
     loss = xla.jit(lambda th: loss_upto(th))
-    theta = {n: jnp.asarray(math.log(start[n]) if log_scale[n] else start[n], dtype)
-             for n in names}
+    theta = {n: jnp.asarray(math.log(start[n]) if log_scale[n] else start[n], dtype) for n in names}
     series_jit = xla.jit(series)
     model_initial = np.asarray(series_jit(to_params(theta)))
     if optimizer == "adam":
@@ -235,8 +276,9 @@ def fit(scene, initial: dict[str, float | None], target: Target, observable: str
     elif optimizer == "lbfgs":
         opt = optax.lbfgs()
         value_and_grad = xla.jit(optax.value_and_grad_from_state(loss))
-        lbfgs_update = xla.jit(lambda g, s, th, v: opt.update(g, s, th, value=v, grad=g,
-                                                              value_fn=loss))
+        lbfgs_update = xla.jit(
+            lambda g, s, th, v: opt.update(g, s, th, value=v, grad=g, value_fn=loss)
+        )
     else:
         raise CaseError(f"unknown optimizer '{optimizer}': use adam or lbfgs")
     opt_state = opt.init(theta)
@@ -254,8 +296,11 @@ def fit(scene, initial: dict[str, float | None], target: Target, observable: str
         now = to_params(theta)
         current = {n: float(np.asarray(now[n])) for n in names}
         if not math.isfinite(value) or not math.isfinite(grad_norm):
-            where = first_nonfinite_gradient(loss_upto, theta, len(target.times)) \
-                if math.isfinite(value) else None
+            where = (
+                first_nonfinite_gradient(loss_upto, theta, len(target.times))
+                if math.isfinite(value)
+                else None
+            )
             if where is not None:
                 name, k = where
                 raise GradientError(
@@ -263,9 +308,12 @@ def fit(scene, initial: dict[str, float | None], target: Target, observable: str
                     f"the target point at t = {target.times[k]:.6g} (step "
                     f"{int(math.ceil(target.times[k] / step_dt))}); the rollout is probably "
                     "chaotic or unstable there: try a windowed loss (--window STEPS), a "
-                    "shorter target, or a smaller learning rate")
-            raise GradientError(f"the loss is not finite at {current}: the rollout diverges "
-                                "for these values; start closer or lower the learning rate")
+                    "shorter target, or a smaller learning rate"
+                )
+            raise GradientError(
+                f"the loss is not finite at {current}: the rollout diverges "
+                "for these values; start closer or lower the learning rate"
+            )
         row = {"iteration": it, "loss": value, "grad_norm": grad_norm, "params": current}
         result.history.append(row)
         if progress is not None:

@@ -69,7 +69,7 @@ class FrameResult:
     state: State
     finite: bool
     overflow: bool
-    records: list[np.ndarray]   # per output: rows (time, data...) written during the frame
+    records: list[np.ndarray]  # per output: rows (time, data...) written during the frame
     steps: int
 
 
@@ -85,9 +85,10 @@ class Recorder:
         if not self.outputs:
             return ()
         bufs = []
-        for out, width in zip(self.outputs, self.widths(params, state, frozen)):
-            bufs.append((jnp.zeros((rows, 1 + width), self.program.dtype),
-                         jnp.zeros((), jnp.int32)))
+        for _, width in zip(self.outputs, self.widths(params, state, frozen)):
+            bufs.append(
+                (jnp.zeros((rows, 1 + width), self.program.dtype), jnp.zeros((), jnp.int32))
+            )
         return tuple(bufs)
 
     def widths(self, params, state, frozen):
@@ -96,10 +97,17 @@ class Recorder:
 
     def _values(self, params, state, frozen, write_case):
         prog = self.program
-        ctx = SceneContext(prog.registry, prog.dtype, prog.n or None,
-                           fields={**frozen, **state.fields}, variables=dict(state.variables),
-                           history=dict(state.history), constants=prog.constants(params),
-                           builtins=prog._builtins(state, write_case), alive=state.alive)
+        ctx = SceneContext(
+            prog.registry,
+            prog.dtype,
+            prog.n or None,
+            fields={**frozen, **state.fields},
+            variables=dict(state.variables),
+            history=dict(state.history),
+            constants=prog.constants(params),
+            builtins=prog._builtins(state, write_case),
+            alive=state.alive,
+        )
         out = []
         for o in self.outputs:
             ctx.per_particle = False
@@ -107,8 +115,13 @@ class Recorder:
             c = evaluate_expression(o.condition, ctx, where=o.where + " condition")
             d = evaluate_expression(o.data, ctx, where=o.where + " data")
             cond = jnp.asarray(c.data).reshape(-1)[0] != 0
-            out.append((jnp.asarray(t.data, prog.dtype).reshape(-1)[0], cond,
-                        jnp.asarray(d.data, prog.dtype).reshape(-1)))
+            out.append(
+                (
+                    jnp.asarray(t.data, prog.dtype).reshape(-1)[0],
+                    cond,
+                    jnp.asarray(d.data, prog.dtype).reshape(-1),
+                )
+            )
         return out
 
     def record(self, bufs, params, state, frozen, write_case):
@@ -116,11 +129,14 @@ class Recorder:
         if not self.outputs:
             return bufs
         new = []
-        for (buf, count), (t, cond, data) in zip(bufs, self._values(params, state, frozen,
-                                                                     write_case)):
+        for (buf, count), (t, cond, data) in zip(
+            bufs, self._values(params, state, frozen, write_case)
+        ):
             row = jnp.concatenate([t[None], data])
             idx = jnp.minimum(count, buf.shape[0] - 1)
-            updated = jax.lax.dynamic_update_slice(buf, row[None, :], (idx, jnp.zeros((), idx.dtype)))
+            updated = jax.lax.dynamic_update_slice(
+                buf, row[None, :], (idx, jnp.zeros((), idx.dtype))
+            )
             buf = jnp.where(cond & (count < buf.shape[0]), updated, buf)
             new.append((buf, count + cond.astype(jnp.int32)))
         return tuple(new)
@@ -132,8 +148,12 @@ def all_finite(program: Program, state: State) -> jax.Array:
     alive = state.alive
     for name, v in state.float_leaves().items():
         fin = jnp.isfinite(v)
-        if alive is not None and name in state.fields and v.ndim >= 1 and \
-                v.shape[0] == alive.shape[0]:
+        if (
+            alive is not None
+            and name in state.fields
+            and v.ndim >= 1
+            and v.shape[0] == alive.shape[0]
+        ):
             fin = fin | ~alive.reshape(alive.shape + (1,) * (v.ndim - 1))
         ok = ok & jnp.all(fin)
     return ok
@@ -142,8 +162,7 @@ def all_finite(program: Program, state: State) -> jax.Array:
 class FrameRunner:
     """Builds the jitted frame function of a program and runs frames on the host."""
 
-    def __init__(self, program: Program, steps_per_frame: int | None = None,
-                 padded: bool = False):
+    def __init__(self, program: Program, steps_per_frame: int | None = None, padded: bool = False):
         self.program = program
         self.plan = program.plan
         self.recorder = Recorder(program)
@@ -174,8 +193,7 @@ class FrameRunner:
 
             def advance(operand):
                 s, b = operand
-                s = prog.step(params, s, dt, last, frozen=frozen, constants=consts,
-                              presets=presets)
+                s = prog.step(params, s, dt, last, frozen=frozen, constants=consts, presets=presets)
                 b = self.recorder.record(b, params, s, frozen, last)
                 return s, b
 
@@ -187,7 +205,9 @@ class FrameRunner:
 
         idx = jnp.arange(dts.shape[0])
         (state, bufs), _ = jax.lax.scan(body, (state, bufs), (dts, idx, active))
-        state = state.replace(time=jnp.asarray(t_end, prog.dtype), substeps=jnp.zeros((), jnp.int32))
+        state = state.replace(
+            time=jnp.asarray(t_end, prog.dtype), substeps=jnp.zeros((), jnp.int32)
+        )
         return state, bufs, all_finite(prog, state), self._overflow(state)
 
     def _frame_variable(self, params, state, t_end, rows_hint):
@@ -206,15 +226,17 @@ class FrameRunner:
             printing = dt_cur >= to_next - dt_cur / 1e4
             dt_use = jnp.where(printing, to_next, dt_cur)
             wc = printing.astype(prog.dtype)
-            new = prog.step(params, state, dt_use, wc, frozen=frozen, constants=consts,
-                            presets=presets)
+            new = prog.step(
+                params, state, dt_use, wc, frozen=frozen, constants=consts, presets=presets
+            )
             new = new.replace(time=jnp.where(printing, t_end, new.time))
             bufs = self.recorder.record(bufs, params, new, frozen, wc)
             stuck = ~(dt_use > 0)
             return new, bufs, printing | stuck, count + 1
 
         state, bufs, _, count = jax.lax.while_loop(
-            cond, body, (state, bufs, jnp.asarray(False), jnp.zeros((), jnp.int32)))
+            cond, body, (state, bufs, jnp.asarray(False), jnp.zeros((), jnp.int32))
+        )
         landed = jnp.abs(state.time - t_end) <= 0
         ok = all_finite(prog, state) & landed
         state = state.replace(substeps=jnp.zeros((), jnp.int32))
@@ -239,9 +261,13 @@ class FrameRunner:
             size = max(self.rows, n) if self.padded else n
             pad = np.zeros(size - n)
             active = np.concatenate([np.ones(n, bool), np.zeros(size - n, bool)])
-            out = self._fixed(params, state, jnp.asarray(np.concatenate([dts, pad]),
-                                                         self.program.dtype),
-                              jnp.asarray(active), t_end)
+            out = self._fixed(
+                params,
+                state,
+                jnp.asarray(np.concatenate([dts, pad]), self.program.dtype),
+                jnp.asarray(active),
+                t_end,
+            )
             steps = n
         else:
             out = None

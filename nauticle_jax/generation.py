@@ -45,8 +45,10 @@ def axis_nodes(gpos: float, gsize: float, gip_dist: float, goffset: float) -> np
 
 def lattice(gpos, gsize, gip_dist, goffset) -> np.ndarray:
     """All nodes of a grid block, shape (n, d), first axis outermost."""
-    axes = [axis_nodes(float(p), float(s), float(h), float(o))
-            for p, s, h, o in zip(gpos, gsize, gip_dist, goffset)]
+    axes = [
+        axis_nodes(float(p), float(s), float(h), float(o))
+        for p, s, h, o in zip(gpos, gsize, gip_dist, goffset)
+    ]
     mesh = np.meshgrid(*axes, indexing="ij")
     return np.stack([m.reshape(-1) for m in mesh], axis=-1)
 
@@ -58,8 +60,10 @@ def read_points(path: Path, dim: int) -> np.ndarray:
     except ValueError as err:
         raise ValueError(f"'{path.name}' is not a table of numbers: {err}") from None
     if data.size and data.shape[1] != dim:
-        raise ValueError(f"'{path.name}' has {data.shape[1]} columns; a {dim}-D scene needs "
-                         f"exactly {dim} (one particle per row)")
+        raise ValueError(
+            f"'{path.name}' has {data.shape[1]} columns; a {dim}-D scene needs "
+            f"exactly {dim} (one particle per row)"
+        )
     return data.reshape(-1, dim)
 
 
@@ -70,6 +74,8 @@ def read_table(path: Path, rows: int, cols: int) -> np.ndarray:
     except ValueError as err:
         raise ValueError(f"'{path.name}' is not a table of numbers: {err}") from None
     if data.shape != (rows, cols):
-        raise ValueError(f"'{path.name}' holds {data.shape[0]} rows of {data.shape[1]} numbers; "
-                         f"expected {rows} rows (one per particle) of {cols}")
+        raise ValueError(
+            f"'{path.name}' holds {data.shape[0]} rows of {data.shape[1]} numbers; "
+            f"expected {rows} rows (one per particle) of {cols}"
+        )
     return data

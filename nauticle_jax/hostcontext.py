@@ -23,14 +23,22 @@ def unit_vectors(dim: int | None, dtype) -> dict[str, np.ndarray]:
     if not dim:
         return {}
     eye = np.eye(dim, dtype=dtype)
-    return {name: eye[i] if dim > 1 else eye[i, 0] for i, name in enumerate(("e_i", "e_j", "e_k")[:dim])}
+    return {
+        name: eye[i] if dim > 1 else eye[i, 0] for i, name in enumerate(("e_i", "e_j", "e_k")[:dim])
+    }
 
 
 class HostContext(Context):
     """Evaluates SFL on the host against known values; explains why others are unavailable."""
 
-    def __init__(self, registry: Registry, dtype, values: dict[str, np.ndarray],
-                 unavailable: dict[str, str], purpose: str):
+    def __init__(
+        self,
+        registry: Registry,
+        dtype,
+        values: dict[str, np.ndarray],
+        unavailable: dict[str, str],
+        purpose: str,
+    ):
         super().__init__(registry, dtype)
         self.values = values
         self.unavailable = unavailable
@@ -45,22 +53,30 @@ class HostContext(Context):
             raise UnknownSymbolError(
                 f"'{name}' is a constant declared later in the list; constants are evaluated "
                 "in list order, so each may use only the constants above it",
-                start=node.span[0], end=node.span[1], hint=f"move '{name}' further up")
+                start=node.span[0],
+                end=node.span[1],
+                hint=f"move '{name}' further up",
+            )
         if name in self.unavailable:
             raise UnknownSymbolError(
                 f"'{name}' is {self.unavailable[name]}, but {self.purpose} must be known before "
                 "the run, so it may use only constants (declared earlier in the list)",
-                start=node.span[0], end=node.span[1])
+                start=node.span[0],
+                end=node.span[1],
+            )
         near = did_you_mean(name, self.known_names() | set(self.unavailable))
         raise UnknownSymbolError(
             f"'{name}' is not defined{near}",
-            start=node.span[0], end=node.span[1],
-            hint="declare it under constants (before its first use), variables or fields")
+            start=node.span[0],
+            end=node.span[1],
+            hint="declare it under constants (before its first use), variables or fields",
+        )
 
     def random_key(self):
         raise SFLArgumentError(
             f"{self.purpose} must be known before the run, so it cannot use random numbers",
-            hint="per-particle random values belong in a field, e.g. '- phi: rand(0, 1)'")
+            hint="per-particle random values belong in a field, e.g. '- phi: rand(0, 1)'",
+        )
 
     def known_names(self) -> set[str]:
         return set(self.values) | set(self.registry.constants)
@@ -69,6 +85,8 @@ class HostContext(Context):
         """Evaluate a piece of scene text to a NumPy value (errors carry its location)."""
         val = evaluate_expression(text.expr, self, where=text.at.describe())
         if val.per_particle or val.static is None:
-            raise text.at.error(f"{self.purpose} must be known before the run, so it cannot use "
-                                "reductions, random numbers or particle fields")
+            raise text.at.error(
+                f"{self.purpose} must be known before the run, so it cannot use "
+                "reductions, random numbers or particle fields"
+            )
         return val.static

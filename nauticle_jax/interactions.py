@@ -35,7 +35,7 @@ DEFAULT_SKIN_FRACTION = 0.1
 # DENSE_ENTRIES entries: on this CPU the product was ~5x faster at N = 400, K = 70.
 DENSE_RATIO = 16.0
 DENSE_ENTRIES = 1 << 22
-INCLUSIVE = 1e-6    # "inclusive" radii count neighbours up to R + 1e-6, as the original
+INCLUSIVE = 1e-6  # "inclusive" radii count neighbours up to R + 1e-6, as the original
 GROWTH = 1.5  # buffers grow at least this much after an overflow
 
 
@@ -47,14 +47,14 @@ def _as_2d(r, dim):
 class PairContext:
     """Per-step neighbourhood (see module docstring); implements ``PairSource``."""
 
-    owner: "Interactions"
+    owner: Interactions
     nl: nb.NeighbourList
-    r: jax.Array                   # (N, d)
+    r: jax.Array  # (N, d)
     alive: jax.Array | None
     dim: int
     moved: bool = False
     _geometry: tuple | None = None
-    _kernels: dict = field(default_factory=dict)   # key -> (names it depends on, KernelTerms)
+    _kernels: dict = field(default_factory=dict)  # key -> (names it depends on, KernelTerms)
 
     # --- PairSource --------------------------------------------------------------------------
     def positions(self) -> jax.Array:
@@ -82,8 +82,9 @@ class PairContext:
     def is_asymmetric(self, name: str) -> bool:
         return name in self.owner.asymmetric
 
-    def kernel_terms(self, kernel, h: Val, radius_node: Node,
-                     inclusive: bool = False) -> KernelTerms:
+    def kernel_terms(
+        self, kernel, h: Val, radius_node: Node, inclusive: bool = False
+    ) -> KernelTerms:
         # syntax trees compare by structure (not by source position): equal radius
         # expressions share one entry; the entry depends on the symbols inside the tree
         cache_key = (kernel.id, radius_node, h.per_particle, inclusive)
@@ -167,15 +168,18 @@ def interaction_radius(plan, constant_values: dict, registry: Registry) -> tuple
     radii, unknown = [], []
     for need in plan.pair_needs:
         if need.radius_names <= known:
-            val = evaluate_expression(need.radius_expression(), host,
-                                      where=f"the radius of {need.function}")
+            val = evaluate_expression(
+                need.radius_expression(), host, where=f"the radius of {need.function}"
+            )
             radii.append(float(np.max(val.static)))
         else:
             unknown.append(need.radius_text)
     cell = min(plan.cell_size)
     if unknown or not radii:
-        return cell, (f"radius {', '.join(dict.fromkeys(unknown))} varies per particle: "
-                      f"neighbours are searched within the cell size {cell:g}")
+        return cell, (
+            f"radius {', '.join(dict.fromkeys(unknown))} varies per particle: "
+            f"neighbours are searched within the cell size {cell:g}"
+        )
     return max(radii), f"largest radius {max(radii):g} (cell size {cell:g})"
 
 
@@ -189,8 +193,16 @@ class Interactions:
 
     capacity_multiplier = 1.25  # head-room of freshly allocated buffers over the measured need
 
-    def __init__(self, plan, radius: float, radius_note: str, skin: float | None,
-                 initial_positions: np.ndarray, dtype, initial_alive: np.ndarray | None = None):
+    def __init__(
+        self,
+        plan,
+        radius: float,
+        radius_note: str,
+        skin: float | None,
+        initial_positions: np.ndarray,
+        dtype,
+        initial_alive: np.ndarray | None = None,
+    ):
         self.plan = plan
         if plan.domain is None:
             raise CaseError("neighbour operators need a particle_system with a domain")
@@ -201,21 +213,24 @@ class Interactions:
             raise CaseError(
                 f"the largest interaction radius {self.radius:g} exceeds the smallest cell size "
                 f"{cell:g}: cell_size must be at least the largest radius an operator uses",
-                hint="increase domain.cell_size (and minimum/maximum, which are in cell units)")
+                hint="increase domain.cell_size (and minimum/maximum, which are in cell units)",
+            )
         self.skin = DEFAULT_SKIN_FRACTION * self.radius if skin is None else skin
         try:
-            self.spec = nb.NeighbourSpec(plan.domain, self.radius, self.skin,
-                                         self.capacity_multiplier)
+            self.spec = nb.NeighbourSpec(
+                plan.domain, self.radius, self.skin, self.capacity_multiplier
+            )
         except ValueError as err:
-            raise CaseError(f"{err}", hint="enlarge the periodic domain or reduce the radius "
-                            "(or domain.skin)") from None
+            raise CaseError(
+                f"{err}", hint="enlarge the periodic domain or reduce the radius (or domain.skin)"
+            ) from None
         self.asymmetric = {f.name for f in plan.fields if not f.symmetric}
         self._r0 = np.asarray(initial_positions, dtype=dtype).reshape(len(initial_positions), -1)
         self._alive0 = None if initial_alive is None else np.asarray(initial_alive, bool)
         self._initial = None
 
     @classmethod
-    def for_scene(cls, plan, setup, registry: Registry, initial_values: dict) -> "Interactions":
+    def for_scene(cls, plan, setup, registry: Registry, initial_values: dict) -> Interactions:
         """The neighbour configuration of a planned scene (its radius, skin and positions)."""
         from .population import slot_layout
 
@@ -252,7 +267,8 @@ class Interactions:
         if (k, g, cell) == (old_k, old_g, old_cell):
             raise CapacityError(
                 f"the neighbour list cannot grow beyond {k} neighbours per particle; "
-                "particles are clumping, which usually means the scene is unstable")
+                "particles are clumping, which usually means the scene is unstable"
+            )
         return state.replace(neighbours=nb.allocate_sized(self.spec, r, state.alive, k, g, cell))
 
     def sizes(self, state: State) -> tuple[int, int, int | None]:
@@ -265,9 +281,11 @@ class Interactions:
 
     def describe(self) -> list[str]:
         """Lines for ``nauticle plan``."""
-        return [f"{self.radius_note}; skin {self.skin:g} (rebuilt when a particle moved more "
-                f"than skin/2{'' if self.plan.r_assigned else '; r never moves: built once'})",
-                "dense (N, K) neighbour indices from jax-md; capacity checked once per frame"]
+        return [
+            f"{self.radius_note}; skin {self.skin:g} (rebuilt when a particle moved more "
+            f"than skin/2{'' if self.plan.r_assigned else '; r never moves: built once'})",
+            "dense (N, K) neighbour indices from jax-md; capacity checked once per frame",
+        ]
 
     def initial_list(self) -> nb.NeighbourList:
         """The list of the scene's initial positions (allocated once, on the host)."""
@@ -292,8 +310,9 @@ class Interactions:
 
     def begin(self, state: State, fields, presets=None) -> PairContext:
         """The neighbourhood of one step; ``presets`` (from :meth:`frame_presets`) seed it."""
-        pc = PairContext(self, state.neighbours, _as_2d(fields["r"], self.dim), state.alive,
-                         self.dim)
+        pc = PairContext(
+            self, state.neighbours, _as_2d(fields["r"], self.dim), state.alive, self.dim
+        )
         if presets is not None:
             pc._geometry, kernels = presets
             pc._kernels = dict(kernels)

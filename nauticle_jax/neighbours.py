@@ -236,7 +236,7 @@ class _Layout(NamedTuple):
     use_cells: bool  # jax-md builds a cell list (every box side > 3 cells) or uses all pairs
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _layout(spec: NeighbourSpec) -> _Layout:
     dom = spec.domain
     d = dom.dim
@@ -510,8 +510,12 @@ def _empty(r, alive, capacity: int, ghost_capacity: int, cell_capacity) -> Neigh
         ghost_src=jnp.full((ghost_capacity,), sentinel, jnp.int32),
         ghost_sign=jnp.ones((ghost_capacity, d), r.dtype),
         ghost_offset=jnp.zeros((ghost_capacity, d), r.dtype),
-        reference=r, alive=alive, ghost_count=jnp.zeros((), jnp.int32),
-        did_overflow=jnp.zeros((), bool), cell_capacity=cell_capacity)
+        reference=r,
+        alive=alive,
+        ghost_count=jnp.zeros((), jnp.int32),
+        did_overflow=jnp.zeros((), bool),
+        cell_capacity=cell_capacity,
+    )
 
 
 @functools.partial(jax.jit, static_argnums=(0, 3, 4, 5))
@@ -712,8 +716,9 @@ def rebuild(spec: NeighbourSpec, nl: NeighbourList, r, alive=None) -> NeighbourL
     return _rebuild(spec, nl, r, _alive_mask(alive, r.shape[0]))
 
 
-def allocate_sized(spec: NeighbourSpec, r, alive, capacity: int, ghost_capacity: int,
-                   cell_capacity: int | None) -> NeighbourList:
+def allocate_sized(
+    spec: NeighbourSpec, r, alive, capacity: int, ghost_capacity: int, cell_capacity: int | None
+) -> NeighbourList:
     """A list with the given buffer sizes (host side), e.g. to resume with a run's capacities.
 
     ``did_overflow`` is set if the sizes are too small for ``r``; then use :func:`allocate`.

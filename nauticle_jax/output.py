@@ -62,12 +62,18 @@ def unpad_vtk(value: np.ndarray, dim: int) -> np.ndarray:
         return value[:, :dim] if dim > 1 else value[:, 0]
     if value.shape[1] == 9:
         return value.reshape(-1, 3, 3)[:, :dim, :dim]
-    raise ValueError(f"a VTK array with {value.shape[1]} components is not a scalar, vector "
-                     "or tensor")
+    raise ValueError(
+        f"a VTK array with {value.shape[1]} components is not a scalar, vector or tensor"
+    )
 
 
-def write_vtk(path: Path, positions: np.ndarray, fields: dict[str, np.ndarray], binary: bool,
-              alive: np.ndarray | None = None) -> None:
+def write_vtk(
+    path: Path,
+    positions: np.ndarray,
+    fields: dict[str, np.ndarray],
+    binary: bool,
+    alive: np.ndarray | None = None,
+) -> None:
     """One frame as a legacy VTK file of vertices with point data (live particles only)."""
     pts = np.asarray(positions, dtype=np.float64)
     if pts.ndim == 1:
@@ -83,8 +89,7 @@ def write_vtk(path: Path, positions: np.ndarray, fields: dict[str, np.ndarray], 
         if alive is not None:
             v = v[alive]
         data[name] = pad_vtk(v, dim)
-    mesh = meshio.Mesh(pts3, [("vertex", np.arange(n, dtype=np.int64)[:, None])],
-                       point_data=data)
+    mesh = meshio.Mesh(pts3, [("vertex", np.arange(n, dtype=np.int64)[:, None])], point_data=data)
     # meshio prints "ASCII files are only meant for debugging" for every ASCII file; ASCII is
     # the original tool's default, so keep the console quiet. Legacy format 4.2 is read by
     # every ParaView since 5.0.
@@ -119,8 +124,9 @@ class H5Store:
             self.file.close()
             self.file = None
 
-    def write_header(self, attrs: dict[str, Any], ids: np.ndarray | None,
-                     gid: np.ndarray | None) -> None:
+    def write_header(
+        self, attrs: dict[str, Any], ids: np.ndarray | None, gid: np.ndarray | None
+    ) -> None:
         """Scene metadata and constant particle arrays (once, at the start of a run)."""
         for k, v in attrs.items():
             self.file.attrs[k] = v
@@ -137,22 +143,37 @@ class H5Store:
         value = np.asarray(value)
         if name not in self.file:
             grow = (None,) if slots else value.shape[:1]
-            self.file.create_dataset(name, data=value[None],
-                                     maxshape=(None,) + grow + value.shape[1:],
-                                     chunks=(1,) + value.shape if value.size else None)
+            self.file.create_dataset(
+                name,
+                data=value[None],
+                maxshape=(None,) + grow + value.shape[1:],
+                chunks=(1,) + value.shape if value.size else None,
+            )
             return
         ds = self.file[name]
-        if slots and ds.maxshape[1] is None and value.shape[0] > ds.shape[1] and \
-                ds.shape[2:] == value.shape[1:]:
+        if (
+            slots
+            and ds.maxshape[1] is None
+            and value.shape[0] > ds.shape[1]
+            and ds.shape[2:] == value.shape[1:]
+        ):
             ds.resize(value.shape[0], axis=1)
         if ds.shape[1:] != value.shape:
-            raise ResumeError(f"{self.path}: '{name}' has shape {ds.shape[1:]} in the file but "
-                              f"{value.shape} now")
+            raise ResumeError(
+                f"{self.path}: '{name}' has shape {ds.shape[1:]} in the file but {value.shape} now"
+            )
         ds.resize(ds.shape[0] + 1, axis=0)
         ds[-1] = value
 
-    def append_frame(self, index: int, time: float, step: int, fields: dict[str, np.ndarray],
-                     variables: dict[str, np.ndarray], alive: np.ndarray | None) -> None:
+    def append_frame(
+        self,
+        index: int,
+        time: float,
+        step: int,
+        fields: dict[str, np.ndarray],
+        variables: dict[str, np.ndarray],
+        alive: np.ndarray | None,
+    ) -> None:
         """Add one frame (all arrays on the host)."""
         self._append("frames/index", np.asarray(index))
         self._append("frames/time", np.asarray(time, dtype=np.float64))
@@ -170,9 +191,11 @@ class H5Store:
             return
         idx = self.file["frames/index"][...]
         keep = int(np.sum(idx <= index))
+
         def visit(name, obj):
             if isinstance(obj, h5py.Dataset) and obj.shape and obj.shape[0] == len(idx):
                 obj.resize(keep, axis=0)
+
         self.file["frames"].visititems(visit)
 
     def save_checkpoint(self, payload: dict[str, Any]) -> None:
@@ -233,10 +256,14 @@ def read_h5_frame(path: Path, frame: int | None) -> dict[str, Any]:
         if "frames/alive" in f:  # the particles living at that frame
             alive = np.asarray(f["frames/alive"][k], bool)
             fields = {n: v[alive] for n, v in fields.items()}
-        out = {"fields": fields,
-               "variables": {n: d[k] for n, d in f["frames/variables"].items()}
-               if "frames/variables" in f else {},
-               "time": float(f["frames/time"][k]), "index": int(f["frames/index"][k])}
+        out = {
+            "fields": fields,
+            "variables": {n: d[k] for n, d in f["frames/variables"].items()}
+            if "frames/variables" in f
+            else {},
+            "time": float(f["frames/time"][k]),
+            "index": int(f["frames/index"][k]),
+        }
         return out
 
 
@@ -281,8 +308,12 @@ def scene_attrs(case, plan, setup, precision: str, version: str) -> dict[str, An
             text += f" [if {e.condition}]"
         eqs.append(text)
     consts = {k: np.asarray(v).tolist() for k, v in setup.constant_values.items()}
-    return {"scene_text": case.text, "scene_file": str(case.file or ""),
-            "nauticle_version": version, "precision": precision,
-            "constants": json.dumps(consts), "params": json.dumps(
-                {k: np.asarray(v).tolist() for k, v in setup.params.items()}),
-            "equations": json.dumps(eqs)}
+    return {
+        "scene_text": case.text,
+        "scene_file": str(case.file or ""),
+        "nauticle_version": version,
+        "precision": precision,
+        "constants": json.dumps(consts),
+        "params": json.dumps({k: np.asarray(v).tolist() for k, v in setup.params.items()}),
+        "equations": json.dumps(eqs),
+    }

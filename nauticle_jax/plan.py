@@ -32,7 +32,6 @@ from .analysis import PairNeed
 from .analysis import analyse as analyse_expression
 from .case import BUILTIN_SYMBOLS, Case, Definition, IterateDecl, Located, Text
 from .domain import BOUNDARY_KINDS, Domain
-from .errors import CaseError
 from .hostcontext import HostContext, unit_vectors
 
 DEFAULT_DT = "0.001"  # the original adds dt = 0.001 when a scene does not declare it
@@ -68,10 +67,10 @@ class EquationPlan:
 
     name: str
     lhs: str
-    target: str                 # "field" | "variable" | "position"
+    target: str  # "field" | "variable" | "position"
     rhs: Expression
     condition: Expression | None
-    where: str                  # location for error messages
+    where: str  # location for error messages
     needs_neighbours: bool
 
 
@@ -114,7 +113,7 @@ class RatePlan:
     """One rate equation d(target)/dt = rate of an ``integrate`` block."""
 
     name: str
-    target: str                 # "field" | "variable" | "position"
+    target: str  # "field" | "variable" | "position"
     rate: Expression
     where: str
     needs_neighbours: bool
@@ -134,10 +133,13 @@ class IntegratePlan:
 # Butcher tableaus (a, b, c) of the explicit schemes an ``integrate`` block offers.
 TABLEAUS = {
     "euler": (((),), (1.0,), (0.0,)),
-    "rk2": (((), (0.5,)), (0.0, 1.0), (0.0, 0.5)),                 # explicit midpoint
+    "rk2": (((), (0.5,)), (0.0, 1.0), (0.0, 0.5)),  # explicit midpoint
     "heun": (((), (1.0,)), (0.5, 0.5), (0.0, 1.0)),
-    "rk4": (((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)), (1 / 6, 1 / 3, 1 / 3, 1 / 6),
-            (0.0, 0.5, 0.5, 1.0)),
+    "rk4": (
+        ((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)),
+        (1 / 6, 1 / 3, 1 / 3, 1 / 6),
+        (0.0, 0.5, 0.5, 1.0),
+    ),
 }
 
 
@@ -147,17 +149,23 @@ def _plan_integrate(decl, plan_equation, analyse, check_target, written, var_nam
     for eq in decl.stage:
         ep = plan_equation(eq)
         if ep.lhs == "dt":
-            raise eq.at.error("a stage equation cannot assign dt: the step length is fixed "
-                              "while the stages of one step are evaluated")
+            raise eq.at.error(
+                "a stage equation cannot assign dt: the step length is fixed "
+                "while the stages of one step are evaluated"
+            )
         stage.append(ep)
     if decl.time is not None:
         if decl.time not in var_names:
-            raise decl.at.error(f"integrate.time names '{decl.time}', which is not a variable"
-                                f"{did_you_mean(decl.time, var_names)}",
-                                hint="declare the clock under variables, e.g. '- T: 0'")
+            raise decl.at.error(
+                f"integrate.time names '{decl.time}', which is not a variable"
+                f"{did_you_mean(decl.time, var_names)}",
+                hint="declare the clock under variables, e.g. '- T: 0'",
+            )
         if decl.time in written:
-            raise decl.at.error(f"'{decl.time}' is the integrator's clock (integrate.time) but an "
-                                "equation also assigns it; remove that equation")
+            raise decl.at.error(
+                f"'{decl.time}' is the integrator's clock (integrate.time) but an "
+                "equation also assigns it; remove that equation"
+            )
     rates = []
     for r in decl.rates:
         where = r.at.describe()
@@ -172,8 +180,7 @@ def _plan_integrate(decl, plan_equation, analyse, check_target, written, var_nam
         written.add(r.name)
     if decl.time is not None:
         written.add(decl.time)
-    return IntegratePlan(decl.scheme, decl.time, tuple(stage), tuple(rates),
-                         TABLEAUS[decl.scheme])
+    return IntegratePlan(decl.scheme, decl.time, tuple(stage), tuple(rates), TABLEAUS[decl.scheme])
 
 
 def _plan_iterate(decl: IterateDecl, plan_equation, analyse, registry: Registry) -> IteratePlan:
@@ -183,19 +190,30 @@ def _plan_iterate(decl: IterateDecl, plan_equation, analyse, registry: Registry)
         ep = plan_equation(eq)
         if ep.lhs in ("r", "dt"):
             what = "move the particles (assign r)" if ep.lhs == "r" else "assign dt"
-            raise eq.at.error(f"an equation inside an iterate block cannot {what}: the "
-                              "iteration solves for values within one step",
-                              hint="move this equation out of the iterate block")
+            raise eq.at.error(
+                f"an equation inside an iterate block cannot {what}: the "
+                "iteration solves for values within one step",
+                hint="move this equation out of the iterate block",
+            )
         for expr in (ep.rhs, ep.condition):
             if expr is not None and analyse_expression(expr, registry).random:
-                raise eq.at.error("an iterate block cannot draw random numbers (each pass "
-                                  "would draw the same ones)",
-                                  hint="draw them in an equation before the block")
+                raise eq.at.error(
+                    "an iterate block cannot draw random numbers (each pass "
+                    "would draw the same ones)",
+                    hint="draw them in an equation before the block",
+                )
         body.append(ep)
     nbrs = analyse(decl.until.expr, decl.until.at.describe())
     writes = tuple(dict.fromkeys(e.lhs for e in body))
-    return IteratePlan(decl.name, decl.max_iterations, decl.until.expr, tuple(body), writes,
-                       decl.until.at.describe(), nbrs or any(e.needs_neighbours for e in body))
+    return IteratePlan(
+        decl.name,
+        decl.max_iterations,
+        decl.until.expr,
+        tuple(body),
+        writes,
+        decl.until.at.describe(),
+        nbrs or any(e.needs_neighbours for e in body),
+    )
 
 
 @dataclass(frozen=True)
@@ -225,8 +243,8 @@ class Plan:
     fields: tuple[FieldPlan, ...]
     variables: tuple[VariablePlan, ...]
     equations: tuple[EquationPlan, ...]
-    dt_mode: str                # "fixed" | "variable"
-    dt: float | None            # the fixed step (None when equations assign dt)
+    dt_mode: str  # "fixed" | "variable"
+    dt: float | None  # the fixed step (None when equations assign dt)
     history: tuple[str, ...]
     random: bool
     needs_neighbours: bool
@@ -236,19 +254,19 @@ class Plan:
     print_interval: float
     file_start: int
     file_name_digits: int
-    output_format: str          # "ascii" | "binary"
+    output_format: str  # "ascii" | "binary"
     seed: int
     run_condition: Expression | None
     outputs: tuple[OutputPlan, ...]
-    integrate: "IntegratePlan | None" = None
+    integrate: IntegratePlan | None = None
     # The step as blocks, in order: population blocks (sinks, then emitters, as the
     # original), the integrate block (if any), then one EquationPlan per equation (an assign
     # block) or an IteratePlan per iterate group.
     schedule: tuple = ()
-    capacity: int = 0             # particle slots (>= n); more than n when particles come and go
-    periodic_jump: bool = False   # some expression reads the wrap counter periodic_jump
+    capacity: int = 0  # particle slots (>= n); more than n when particles come and go
+    periodic_jump: bool = False  # some expression reads the wrap counter periodic_jump
     notes: tuple[str, ...] = ()
-    pair_needs: tuple[PairNeed, ...] = ()   # every pair-summing call of the loop's expressions
+    pair_needs: tuple[PairNeed, ...] = ()  # every pair-summing call of the loop's expressions
 
     @property
     def population(self) -> bool:
@@ -293,8 +311,11 @@ class Plan:
         out = [e.name for e in self.equations if e.needs_neighbours]
         out += [b.name for b in self.iterations if b.needs_neighbours]
         if self.integrate:
-            out = [e.name for e in self.integrate.stage if e.needs_neighbours] + \
-                [f"d{r.name}/dt" for r in self.integrate.rates if r.needs_neighbours] + out
+            out = (
+                [e.name for e in self.integrate.stage if e.needs_neighbours]
+                + [f"d{r.name}/dt" for r in self.integrate.rates if r.needs_neighbours]
+                + out
+            )
         return out
 
     @property
@@ -307,18 +328,18 @@ class Plan:
 class Setup:
     """Host data that goes with a Plan: positions, ids, file data, constant values."""
 
-    positions: np.ndarray | None          # (N, d) float64
-    gid: np.ndarray | None                # (N,)
-    field_files: dict[str, Path]          # name -> text file with one row per particle
+    positions: np.ndarray | None  # (N, d) float64
+    gid: np.ndarray | None  # (N,)
+    field_files: dict[str, Path]  # name -> text file with one row per particle
     constant_values: dict[str, np.ndarray]
-    params: dict[str, np.ndarray]         # initial parameter leaves
+    params: dict[str, np.ndarray]  # initial parameter leaves
     constant_exprs: dict[str, Text]
     variable_exprs: dict[str, Text]
     field_exprs: dict[str, Text]
     static_values: dict[str, np.ndarray] = field(default_factory=dict)
-    skin: float | None = None             # domain.skin (None: a fraction of the radius)
-    emitter_points: list[np.ndarray] = field(default_factory=list)   # (M_i, d) per emitter
-    emitter_gids: list[np.ndarray] = field(default_factory=list)     # (M_i,) per emitter
+    skin: float | None = None  # domain.skin (None: a fraction of the radius)
+    emitter_points: list[np.ndarray] = field(default_factory=list)  # (M_i, d) per emitter
+    emitter_gids: list[np.ndarray] = field(default_factory=list)  # (M_i,) per emitter
 
 
 def _names(expr: Expression) -> set[str]:
@@ -334,9 +355,11 @@ def _scalar(value: np.ndarray, at: Located, what: str) -> float:
 def _components(value: np.ndarray, dim: int, at: Located, what: str) -> np.ndarray:
     v = np.asarray(value, dtype=np.float64).reshape(-1)
     if v.size != dim:
-        raise at.error(f"{what} needs {dim} component{'s' if dim > 1 else ''} (one per axis, "
-                       f"like cell_size), got {v.size}",
-                       hint="separate components with '|', e.g. 0|0 in 2-D")
+        raise at.error(
+            f"{what} needs {dim} component{'s' if dim > 1 else ''} (one per axis, "
+            f"like cell_size), got {v.size}",
+            hint="separate components with '|', e.g. 0|0 in 2-D",
+        )
     return v
 
 
@@ -350,8 +373,10 @@ def _check_order(variables: list[Definition], fields) -> None:
     """Initial values are computed in list order, variables before fields: no forward use."""
     var_index = {v.name: i for i, v in enumerate(variables)}
     field_index = {f.name: i for i, f in enumerate(fields)}
-    for kind, items, index in (("variables", variables, var_index),
-                               ("fields", fields, field_index)):
+    for kind, items, index in (
+        ("variables", variables, var_index),
+        ("fields", fields, field_index),
+    ):
         for i, item in enumerate(items):
             for node in item.value.expr.root.walk():
                 if not isinstance(node, Name):
@@ -359,18 +384,28 @@ def _check_order(variables: list[Definition], fields) -> None:
                 name = node.id
                 if name in index and index[name] >= i:
                     what = "itself" if index[name] == i else f"'{name}', declared after it"
-                    msg = (f"the initial value of '{item.name}' uses {what}; {kind} get their "
-                           "initial values in list order, so it may use only earlier ones")
+                    msg = (
+                        f"the initial value of '{item.name}' uses {what}; {kind} get their "
+                        "initial values in list order, so it may use only earlier ones"
+                    )
                     hint = None if index[name] == i else f"move '{name}' above '{item.name}'"
                 elif kind == "variables" and name in field_index:
-                    msg = (f"'{name}' is a field, but '{item.name}' is a variable (one global "
-                           "value), set before the fields: its initial value may use only "
-                           "constants and earlier variables")
+                    msg = (
+                        f"'{name}' is a field, but '{item.name}' is a variable (one global "
+                        "value), set before the fields: its initial value may use only "
+                        "constants and earlier variables"
+                    )
                     hint = "declare it under fields, or assign it in an equation"
                 else:
                     continue
-                raise UnknownSymbolError(msg, item.value.text, node.span[0], node.span[1], hint,
-                                         where=item.value.at.describe())
+                raise UnknownSymbolError(
+                    msg,
+                    item.value.text,
+                    node.span[0],
+                    node.span[1],
+                    hint,
+                    where=item.value.at.describe(),
+                )
 
 
 def _domain(case: Case, host: HostContext) -> tuple[Domain, tuple[float, ...]]:
@@ -385,23 +420,27 @@ def _domain(case: Case, host: HostContext) -> tuple[Domain, tuple[float, ...]]:
     hi = _components(host.evaluate(decl.maximum), dim, decl.maximum.at, "domain.maximum")
     codes = _components(host.evaluate(decl.boundary), dim, decl.boundary.at, "domain.boundary")
     if np.any(hi <= lo):
-        raise decl.maximum.at.error(f"domain.maximum {hi.tolist()} must exceed domain.minimum "
-                                    f"{lo.tolist()} on every axis")
+        raise decl.maximum.at.error(
+            f"domain.maximum {hi.tolist()} must exceed domain.minimum {lo.tolist()} on every axis"
+        )
     kinds = []
     for c in codes:
         if c not in (0, 1, 2):
             raise decl.boundary.at.error(
                 f"boundary codes are periodic (0), symmetric (1) or cutoff (2), got {c:g}",
-                hint="e.g. boundary: periodic|symmetric")
+                hint="e.g. boundary: periodic|symmetric",
+            )
         kinds.append(BOUNDARY_KINDS[int(c)])
     # The original gives the bounds in cell units: physical bound = index * cell_size.
-    domain = Domain(lower=tuple(float(x) for x in lo * cell),
-                    upper=tuple(float(x) for x in hi * cell), boundary=tuple(kinds))
+    domain = Domain(
+        lower=tuple(float(x) for x in lo * cell),
+        upper=tuple(float(x) for x in hi * cell),
+        boundary=tuple(kinds),
+    )
     return domain, tuple(float(c) for c in cell)
 
 
-def _grids(grids, host: HostContext, dim: int,
-           domain: Domain) -> tuple[np.ndarray, np.ndarray]:
+def _grids(grids, host: HostContext, dim: int, domain: Domain) -> tuple[np.ndarray, np.ndarray]:
     blocks, gids = [], []
     lo, hi = np.array(domain.lower), np.array(domain.upper)
     first = 0
@@ -413,10 +452,15 @@ def _grids(grids, host: HostContext, dim: int,
             except ValueError as err:
                 raise g.at.error(str(err)) from None
         else:
-            vals = {k: _components(host.evaluate(getattr(g, k)), dim, getattr(g, k).at, k)
-                    for k in ("gpos", "gsize", "gip_dist")}
-            off = (np.zeros(dim) if g.goffset is None else
-                   _components(host.evaluate(g.goffset), dim, g.goffset.at, "goffset"))
+            vals = {
+                k: _components(host.evaluate(getattr(g, k)), dim, getattr(g, k).at, k)
+                for k in ("gpos", "gsize", "gip_dist")
+            }
+            off = (
+                np.zeros(dim)
+                if g.goffset is None
+                else _components(host.evaluate(g.goffset), dim, g.goffset.at, "goffset")
+            )
             try:
                 pts = generation.lattice(vals["gpos"], vals["gsize"], vals["gip_dist"], off)
             except ValueError as err:
@@ -428,8 +472,8 @@ def _grids(grids, host: HostContext, dim: int,
                 f"{int(outside.sum())} of the {len(pts)} particles of this grid lie outside the "
                 f"domain [{lo.tolist()}, {hi.tolist()}] (first: particle {first + i} at "
                 f"{pts[i].tolist()})",
-                hint="domain minimum/maximum are in cell units: physical bound = value * "
-                     "cell_size")
+                hint="domain minimum/maximum are in cell units: physical bound = value * cell_size",
+            )
         first += len(pts)
         blocks.append(pts)
         gids.append(np.full(len(pts), gid))
@@ -438,8 +482,9 @@ def _grids(grids, host: HostContext, dim: int,
     return np.concatenate(blocks), np.concatenate(gids)
 
 
-def make_plan(case: Case, registry: Registry, dtype: str = "float64",
-              capacity: int | None = None) -> tuple[Plan, Setup]:
+def make_plan(
+    case: Case, registry: Registry, dtype: str = "float64", capacity: int | None = None
+) -> tuple[Plan, Setup]:
     """Analyse a validated case: the static :class:`Plan` and the host :class:`Setup`.
 
     ``capacity`` overrides ``particle_system.capacity`` (a run that outgrew its slots).
@@ -449,15 +494,30 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64",
     variables = list(case.variables)
     notes = []
     if not any(v.name == "dt" for v in variables):
-        variables.insert(0, Definition("dt", Text(parse(DEFAULT_DT), Located(
-            str(case.file) if case.file else None, None, "simulation.case.workspace.variables")),
-            Located(None, None, "(default dt)")))
+        variables.insert(
+            0,
+            Definition(
+                "dt",
+                Text(
+                    parse(DEFAULT_DT),
+                    Located(
+                        str(case.file) if case.file else None,
+                        None,
+                        "simulation.case.workspace.variables",
+                    ),
+                ),
+                Located(None, None, "(default dt)"),
+            ),
+        )
         notes.append(f"dt is not declared: using dt = {DEFAULT_DT} as the original does")
     const_names = [c.name for c in constants]
     var_names = [v.name for v in variables]
     field_names = [f.name for f in case.fields]
-    kinds = {**{c: "a constant" for c in const_names}, **{v: "a variable" for v in var_names},
-             **{f: "a field" for f in field_names}}
+    kinds = {
+        **{c: "a constant" for c in const_names},
+        **{v: "a variable" for v in var_names},
+        **{f: "a field" for f in field_names},
+    }
 
     _check_order(variables, case.fields)
 
@@ -494,8 +554,12 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64",
             if arg.id in const_names:
                 raise SFLArgumentError(
                     f"{func} reads the value of '{arg.id}' before its last "
-                    "assignment, but constants are never assigned", expr.text,
-                    arg.span[0], arg.span[1], where=where)
+                    "assignment, but constants are never assigned",
+                    expr.text,
+                    arg.span[0],
+                    arg.span[1],
+                    where=where,
+                )
             history.add(arg.id)
         pair_needs.extend(info.pairs)
         flags["neighbours"] |= info.needs_pairs
@@ -508,9 +572,15 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64",
         nbrs = analyse(eq.equation.rhs, where)
         if eq.condition is not None:
             nbrs |= analyse(eq.condition.expr, where)
-        return EquationPlan(name=eq.name, lhs=lhs, target=target, rhs=eq.equation.rhs,
-                            condition=eq.condition.expr if eq.condition else None, where=where,
-                            needs_neighbours=nbrs)
+        return EquationPlan(
+            name=eq.name,
+            lhs=lhs,
+            target=target,
+            rhs=eq.equation.rhs,
+            condition=eq.condition.expr if eq.condition else None,
+            where=where,
+            needs_neighbours=nbrs,
+        )
 
     schedule: list = []
     eq_plans: list[EquationPlan] = []
@@ -524,8 +594,9 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64",
             eq_plans.append(schedule[-1])
     integrate = None
     if case.integrate is not None:
-        integrate = _plan_integrate(case.integrate, plan_equation, analyse, check_target,
-                                    written, var_names)
+        integrate = _plan_integrate(
+            case.integrate, plan_equation, analyse, check_target, written, var_names
+        )
         schedule.insert(0, integrate)
     population: list = []
     for sink in case.sinks:
@@ -537,8 +608,9 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64",
         for name, text in em.initializer:
             analyse(text.expr, text.at.describe())
             init.append((name, text.expr))
-        population.append(EmitterPlan(k, 0, em.condition.expr, tuple(init),
-                                      em.condition.at.describe()))
+        population.append(
+            EmitterPlan(k, 0, em.condition.expr, tuple(init), em.condition.at.describe())
+        )
     schedule = population + schedule
     if population:  # new particles need every value carried, and they move into free slots
         written |= set(field_names) | {"r"}
@@ -605,8 +677,10 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64",
         unavailable.pop(c.name, None)
         values[c.name] = host.evaluate(c.value)
         if np.any(np.isnan(values[c.name])):
-            raise c.value.at.error(f"constant '{c.name}' is NaN (not a number): check "
-                                   f"'{c.value.text}' (e.g. sqrt or log of a negative number)")
+            raise c.value.at.error(
+                f"constant '{c.name}' is NaN (not a number): check "
+                f"'{c.value.text}' (e.g. sqrt or log of a negative number)"
+            )
 
     domain = cell_size = skin = None
     positions = gid = None
@@ -630,18 +704,22 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64",
         positions, gid = _grids(case.grids, host, dim, domain)
         n = len(positions)
         if n == 0 and case.initial_condition is None and not case.emitters:
-            raise case.domain.at.error("the grids generate no particles",
-                                       hint="check gsize against gip_dist")
+            raise case.domain.at.error(
+                "the grids generate no particles", hint="check gsize against gip_dist"
+            )
         host.purpose = "an emitter grid"
         for em in case.emitters:
             pts, gids = _grids(em.grids, host, dim, domain)
             if len(pts) == 0:
-                raise em.at.error("the emitter's grids generate no particles",
-                                  hint="check gsize against gip_dist")
+                raise em.at.error(
+                    "the emitter's grids generate no particles", hint="check gsize against gip_dist"
+                )
             emitter_points.append(pts)
             emitter_gids.append(gids)
-        schedule = [replace(b, count=len(emitter_points[b.index]))
-                    if isinstance(b, EmitterPlan) else b for b in schedule]
+        schedule = [
+            replace(b, count=len(emitter_points[b.index])) if isinstance(b, EmitterPlan) else b
+            for b in schedule
+        ]
         host.values = values
 
     # --- particle slots ---------------------------------------------------------------------
@@ -654,21 +732,31 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64",
         value = _scalar(host.evaluate(case.capacity), at, "capacity")
         capacity = _integer(value, at, "capacity", 1)
         if capacity < n:
-            raise at.error(f"capacity {capacity} is smaller than the {n} particles the grids "
-                           "generate", hint=f"capacity is the number of particle slots: >= {n}")
+            raise at.error(
+                f"capacity {capacity} is smaller than the {n} particles the grids generate",
+                hint=f"capacity is the number of particle slots: >= {n}",
+            )
     if capacity_override is not None and population:
         capacity = max(capacity_override, n)
     if capacity > n and not population:
         if case.capacity is not None:
-            notes.append(f"capacity {capacity} is not used: no sink or emitter changes the "
-                         f"particles, so the scene keeps its {n} slots")
+            notes.append(
+                f"capacity {capacity} is not used: no sink or emitter changes the "
+                f"particles, so the scene keeps its {n} slots"
+            )
         capacity = n
 
     # --- parameter space ------------------------------------------------------------------
     host.purpose = "the parameter space"
     pvals = {}
-    for key in ("simulated_time", "print_interval", "file_start", "file_name_digits",
-                "output_format", "seed"):
+    for key in (
+        "simulated_time",
+        "print_interval",
+        "file_start",
+        "file_name_digits",
+        "output_format",
+        "seed",
+    ):
         t = case.parameters[key]
         try:
             pvals[key] = _scalar(host.evaluate(t), t.at, key)
@@ -679,14 +767,17 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64",
     p_at = {k: case.parameters[k].at for k in case.parameters}
     if pvals["simulated_time"] < 0:
         raise p_at["simulated_time"].error(
-            f"simulated_time must not be negative, got {pvals['simulated_time']:g}")
+            f"simulated_time must not be negative, got {pvals['simulated_time']:g}"
+        )
     if pvals["print_interval"] <= 0:
         raise p_at["print_interval"].error(
             f"print_interval must be positive, got {pvals['print_interval']:g}",
-            hint="it is the simulated time between two output frames, e.g. print_interval: 0.1")
+            hint="it is the simulated time between two output frames, e.g. print_interval: 0.1",
+        )
     if pvals["output_format"] not in (0, 1):
         raise p_at["output_format"].error(
-            f"output_format is ASCII or BINARY, got {pvals['output_format']:g}")
+            f"output_format is ASCII or BINARY, got {pvals['output_format']:g}"
+        )
     run_condition = None
     run_names = _names(run_text.expr)
     if run_names - set(values) - set(registry.constants):
@@ -706,50 +797,97 @@ def make_plan(case: Case, registry: Registry, dtype: str = "float64",
     for f in case.fields:
         if f.file is not None:
             field_files[f.name] = f.file
-    params = {c: values[c] for c in const_names if c not in static and
-              not (_names(const_expr[c].expr) & (set(const_names) - static))}
+    params = {
+        c: values[c]
+        for c in const_names
+        if c not in static and not (_names(const_expr[c].expr) & (set(const_names) - static))
+    }
     derived = tuple(c for c in const_names if c not in static and c not in params)
 
-    field_plans = tuple(FieldPlan(
-        name=f.name, tshape=(), symmetric=f.symmetric, printable=f.printable,
-        written=f.name in written, read=f.name in read, history=f.name in history,
-        from_file=f.file is not None) for f in case.fields)
-    var_plans = tuple(VariablePlan(name=v.name, tshape=(), written=v.name in written,
-                                   history=v.name in history) for v in variables)
-    outputs = tuple(OutputPlan(o.data.expr, o.time.expr, o.condition.expr, o.file,
-                               o.at.describe()) for o in case.outputs)
+    field_plans = tuple(
+        FieldPlan(
+            name=f.name,
+            tshape=(),
+            symmetric=f.symmetric,
+            printable=f.printable,
+            written=f.name in written,
+            read=f.name in read,
+            history=f.name in history,
+            from_file=f.file is not None,
+        )
+        for f in case.fields
+    )
+    var_plans = tuple(
+        VariablePlan(name=v.name, tshape=(), written=v.name in written, history=v.name in history)
+        for v in variables
+    )
+    outputs = tuple(
+        OutputPlan(o.data.expr, o.time.expr, o.condition.expr, o.file, o.at.describe())
+        for o in case.outputs
+    )
     plan = Plan(
-        dim=dim, n=n, dtype=np_dtype.name, domain=domain, cell_size=cell_size,
-        constants=tuple(const_names), static_constants=tuple(c for c in const_names if c in static),
-        param_names=tuple(params), derived_constants=derived, fields=field_plans,
-        variables=var_plans, equations=tuple(eq_plans), dt_mode=dt_mode, dt=dt_fixed,
-        history=tuple(sorted(history)), random=random, needs_neighbours=needs_nbrs,
-        r_assigned="r" in written, kernels=tuple(sorted(kernels)),
-        simulated_time=pvals["simulated_time"], print_interval=pvals["print_interval"],
+        dim=dim,
+        n=n,
+        dtype=np_dtype.name,
+        domain=domain,
+        cell_size=cell_size,
+        constants=tuple(const_names),
+        static_constants=tuple(c for c in const_names if c in static),
+        param_names=tuple(params),
+        derived_constants=derived,
+        fields=field_plans,
+        variables=var_plans,
+        equations=tuple(eq_plans),
+        dt_mode=dt_mode,
+        dt=dt_fixed,
+        history=tuple(sorted(history)),
+        random=random,
+        needs_neighbours=needs_nbrs,
+        r_assigned="r" in written,
+        kernels=tuple(sorted(kernels)),
+        simulated_time=pvals["simulated_time"],
+        print_interval=pvals["print_interval"],
         file_start=_integer(pvals["file_start"], p_at["file_start"], "file_start"),
-        file_name_digits=_integer(pvals["file_name_digits"], p_at["file_name_digits"],
-                                  "file_name_digits", 1),
+        file_name_digits=_integer(
+            pvals["file_name_digits"], p_at["file_name_digits"], "file_name_digits", 1
+        ),
         output_format="binary" if pvals["output_format"] == 1 else "ascii",
-        seed=_integer(pvals["seed"], p_at["seed"], "seed"), run_condition=run_condition,
-        outputs=outputs, integrate=integrate, schedule=tuple(schedule), capacity=capacity,
+        seed=_integer(pvals["seed"], p_at["seed"], "seed"),
+        run_condition=run_condition,
+        outputs=outputs,
+        integrate=integrate,
+        schedule=tuple(schedule),
+        capacity=capacity,
         periodic_jump="periodic_jump" in read,
-        notes=tuple(notes), pair_needs=tuple(pair_needs))
-    setup = Setup(positions=positions, gid=gid, field_files=field_files, constant_values=values,
-                  params=params, constant_exprs=const_expr,
-                  variable_exprs={v.name: v.value for v in variables},
-                  field_exprs={f.name: f.value for f in case.fields},
-                  static_values={c: values[c] for c in static}, skin=skin,
-                  emitter_points=emitter_points, emitter_gids=emitter_gids)
+        notes=tuple(notes),
+        pair_needs=tuple(pair_needs),
+    )
+    setup = Setup(
+        positions=positions,
+        gid=gid,
+        field_files=field_files,
+        constant_values=values,
+        params=params,
+        constant_exprs=const_expr,
+        variable_exprs={v.name: v.value for v in variables},
+        field_exprs={f.name: f.value for f in case.fields},
+        static_values={c: values[c] for c in static},
+        skin=skin,
+        emitter_points=emitter_points,
+        emitter_gids=emitter_gids,
+    )
     return plan, setup
 
 
 def with_shapes(plan: Plan, field_shapes: dict[str, tuple], var_shapes: dict[str, tuple]) -> Plan:
     """The plan with tensor shapes filled in (found by tracing the initial state)."""
     from dataclasses import replace
-    return replace(plan,
-                   fields=tuple(replace(f, tshape=tuple(field_shapes[f.name])) for f in plan.fields),
-                   variables=tuple(replace(v, tshape=tuple(var_shapes[v.name]))
-                                   for v in plan.variables))
+
+    return replace(
+        plan,
+        fields=tuple(replace(f, tshape=tuple(field_shapes[f.name])) for f in plan.fields),
+        variables=tuple(replace(v, tshape=tuple(var_shapes[v.name])) for v in plan.variables),
+    )
 
 
 def resolve_path(case: Case, text: str) -> Path:

@@ -66,9 +66,11 @@ def capacity_needed(state) -> int | None:
 
 def slots_message(who: str, capacity: int, needed: int) -> str:
     """Why a sweep or a rollout stopped: it ran out of particle slots."""
-    return (f"the particle slots ran out in {who}: a step needed {needed} slots but the scene "
-            f"has {capacity}, and {who} cannot grow them (its shapes are fixed); set "
-            f"particle_system.capacity: {needed} (or more) in the scene")
+    return (
+        f"the particle slots ran out in {who}: a step needed {needed} slots but the scene "
+        f"has {capacity}, and {who} cannot grow them (its shapes are fixed); set "
+        f"particle_system.capacity: {needed} (or more) in the scene"
+    )
 
 
 def _global_value(ctx, expr, where: str):
@@ -76,9 +78,13 @@ def _global_value(ctx, expr, where: str):
     ctx.per_particle = False
     val = evaluate_expression(expr, ctx, where=where)
     if val.tshape != ():
-        raise SFLShapeError(f"the condition must be a scalar, but this gives "
-                            f"{describe_shape(val.tshape)}", expr.text, expr.root.span[0],
-                            expr.root.span[1], where=where)
+        raise SFLShapeError(
+            f"the condition must be a scalar, but this gives {describe_shape(val.tshape)}",
+            expr.text,
+            expr.root.span[0],
+            expr.root.span[1],
+            where=where,
+        )
     data = jnp.asarray(val.data)
     if val.per_particle:
         data = data[jnp.argmax(ctx.alive())]
@@ -91,9 +97,14 @@ def sink(program, ctx, block) -> None:
     val = evaluate_expression(block.condition, ctx, where=block.where)
     expr = block.condition
     if val.tshape != ():
-        raise SFLShapeError(f"a sink condition must be a scalar per particle, but this gives "
-                            f"{describe_shape(val.tshape)}", expr.text, expr.root.span[0],
-                            expr.root.span[1], where=block.where)
+        raise SFLShapeError(
+            f"a sink condition must be a scalar per particle, but this gives "
+            f"{describe_shape(val.tshape)}",
+            expr.text,
+            expr.root.span[0],
+            expr.root.span[1],
+            where=block.where,
+        )
     remove = (jnp.asarray(ctx.per_particle_data(val)).reshape(ctx.n) != 0) & ctx.alive()
     ctx.fields["id"] = jnp.where(remove, -1, ctx.fields["id"])
     program.set_alive(ctx, ctx.alive() & ~remove)
@@ -102,19 +113,19 @@ def sink(program, ctx, block) -> None:
 def emitter(program, ctx, block) -> None:
     """Add one particle at every node of the emitter's grids where its condition holds."""
     setup, dtype = program.setup, program.dtype
-    nodes = jnp.asarray(setup.emitter_points[block.index], dtype)        # (M, d)
-    node_gid = jnp.asarray(setup.emitter_gids[block.index], dtype)       # (M,)
+    nodes = jnp.asarray(setup.emitter_points[block.index], dtype)  # (M, d)
+    node_gid = jnp.asarray(setup.emitter_gids[block.index], dtype)  # (M,)
     count = block.count
     alive = ctx.alive()
     on = _global_value(ctx, block.condition, block.where)
     free = ~alive
     i32 = jnp.int32
-    rank = jnp.cumsum(free.astype(i32), dtype=i32) - 1   # rank of each free slot
+    rank = jnp.cumsum(free.astype(i32), dtype=i32) - 1  # rank of each free slot
     live = jnp.sum(alive.astype(i32), dtype=i32)
     fits = jnp.sum(free.astype(i32), dtype=i32) >= count
-    new = free & (rank < count) & on & fits              # (C,) slots that receive a particle
+    new = free & (rank < count) & on & fits  # (C,) slots that receive a particle
     node = jnp.clip(rank, 0, count - 1)
-    template = jnp.argmax(alive)                          # first living slot (0 if none)
+    template = jnp.argmax(alive)  # first living slot (0 if none)
     fields = ctx.fields
 
     def put(name, values):
@@ -136,10 +147,10 @@ def emitter(program, ctx, block) -> None:
     wanted = live + on.astype(i32) * i32(count)
     ctx.counters[NEEDED] = jnp.maximum(ctx.counters[NEEDED], wanted).astype(i32)
     program.set_alive(ctx, alive | new)
-    for name, expr in block.initializer:                   # at the new particles themselves
+    for name, expr in block.initializer:  # at the new particles themselves
         value = program.value_of(ctx, name, "field", expr, block.where + f".initializer.{name}")
         put(name, value)
-        if ctx.interactions is not None:                   # cached pair terms of the old value
+        if ctx.interactions is not None:  # cached pair terms of the old value
             ctx.interactions.assigned(name, fields, ctx.alive())
     for name in list(ctx.history):
         if name in fields:

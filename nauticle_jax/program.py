@@ -22,7 +22,7 @@ from sfl.errors import SFLArgumentError
 from sfl.evaluator import describe_shape, evaluate_expression
 from sfl.registry import Registry
 
-from . import generation, population
+from . import population
 from .context import SceneContext, builtin_symbols
 from .errors import CaseError
 from .plan import EmitterPlan, IntegratePlan, IteratePlan, Plan, Setup, SinkPlan, with_shapes
@@ -49,9 +49,14 @@ def _first(x):
 class Program:
     """Pure init/step functions for one scene (see module docstring)."""
 
-    def __init__(self, plan: Plan, setup: Setup, registry: Registry,
-                 initial_values: dict[str, np.ndarray] | None = None,
-                 interactions_factory=None):
+    def __init__(
+        self,
+        plan: Plan,
+        setup: Setup,
+        registry: Registry,
+        initial_values: dict[str, np.ndarray] | None = None,
+        interactions_factory=None,
+    ):
         self.registry = registry
         self.setup = setup
         self.plan = plan
@@ -59,7 +64,8 @@ class Program:
         self.initial_values = initial_values or {}
         # particle slots: the particles, or the capacity when particles come and go
         self.slot_r, self.slot_gid, self.slot_alive = population.slot_layout(
-            plan, setup, self.initial_values)
+            plan, setup, self.initial_values
+        )
         self.n = len(self.slot_r)
         self.trace_count = 0
         self.interactions = None
@@ -94,22 +100,36 @@ class Program:
         plan = self.plan
         missing = set(plan.param_names) - set(params)
         if missing:
-            raise CaseError(f"params lacks {sorted(missing)}; pass the dict from scene.params "
-                            "(with values changed, not keys removed)")
+            raise CaseError(
+                f"params lacks {sorted(missing)}; pass the dict from scene.params "
+                "(with values changed, not keys removed)"
+            )
         extra = set(params) - set(plan.param_names)
         if extra:
             from .errors import StaticParameterError
+
             static = sorted(extra & set(plan.static_constants))
             if static:
                 raise StaticParameterError(
                     f"constant(s) {static} decide shapes or step counts (domain, grid, output "
                     "schedule, a fixed dt or a kernel), so they are not parameters: they cannot "
-                    "be swept or differentiated; change them for a whole run with --set")
-            raise CaseError(f"params has unknown entries {sorted(extra)}; parameters are "
-                            f"{list(plan.param_names)}")
+                    "be swept or differentiated; change them for a whole run with --set"
+                )
+            raise CaseError(
+                f"params has unknown entries {sorted(extra)}; parameters are "
+                f"{list(plan.param_names)}"
+            )
         out: dict[str, Val] = {}
-        ctx = SceneContext(self.registry, self.dtype, None, fields={}, variables={}, history={},
-                           constants=out, builtins={})
+        ctx = SceneContext(
+            self.registry,
+            self.dtype,
+            None,
+            fields={},
+            variables={},
+            history={},
+            constants=out,
+            builtins={},
+        )
         for name in plan.constants:
             if name in plan.static_constants:
                 out[name] = Val(np.asarray(self.setup.static_values[name], self.dtype))
@@ -128,16 +148,21 @@ class Program:
                 out[name] = np.loadtxt(path, ndmin=2, dtype=np.float64)
             except ValueError as err:
                 raise self.setup.field_exprs[name].at.error(
-                    f"field '{name}': '{path.name}' is not a table of numbers: {err}") from None
+                    f"field '{name}': '{path.name}' is not a table of numbers: {err}"
+                ) from None
         return out
 
     def _builtins(self, state: State | None = None, write_case=None) -> dict[str, Val]:
         return builtin_symbols(
-            self.n, self.plan.dim, self.dtype, self.slot_gid,
+            self.n,
+            self.plan.dim,
+            self.dtype,
+            self.slot_gid,
             alive=None if state is None else state.alive,
             write_case=jnp.zeros((), self.dtype) if write_case is None else write_case,
             substeps=None if state is None else state.substeps,
-            all_steps=None if state is None else state.step)
+            all_steps=None if state is None else state.step,
+        )
 
     def _init_all(self, params, key):
         """All initial field and variable values: ({field: (N, *t)}, {variable: t})."""
@@ -155,18 +180,28 @@ class Program:
             if plan.periodic_jump:  # wraps across periodic boundaries, per axis
                 fields["periodic_jump"] = jnp.zeros_like(fields["r"])
         alive0 = None if self.slot_alive is None else jnp.asarray(self.slot_alive)
-        ctx = SceneContext(self.registry, self.dtype, self.n or None, fields=fields,
-                           variables=variables, history={}, constants=consts,
-                           builtins=self._builtins(), key=jax.random.fold_in(key, 1),
-                           alive=alive0)
+        ctx = SceneContext(
+            self.registry,
+            self.dtype,
+            self.n or None,
+            fields=fields,
+            variables=variables,
+            history={},
+            constants=consts,
+            builtins=self._builtins(),
+            key=jax.random.fold_in(key, 1),
+            alive=alive0,
+        )
         if self.interactions is not None:  # initial values may sum over neighbours too
             ctx.interactions = self.interactions.initial_context(fields["r"])
         for name, text in setup.variable_exprs.items():
             ctx.per_particle = False
             val = evaluate_expression(text.expr, ctx, where=text.at.describe())
             if val.per_particle:
-                raise text.at.error(f"variable '{name}' gets a value per particle; variables are "
-                                    "global (declare it under fields, or reduce with fmax/fsum)")
+                raise text.at.error(
+                    f"variable '{name}' gets a value per particle; variables are "
+                    "global (declare it under fields, or reduce with fmax/fsum)"
+                )
             variables[name] = jnp.asarray(self.initial_values.get(name, val.data), self.dtype)
         for name, text in setup.field_exprs.items():
             ctx.per_particle = True
@@ -183,16 +218,19 @@ class Program:
                         f"field '{name}': '{setup.field_files[name].name}' holds "
                         f"{table.shape[0]} rows of {table.shape[1]} numbers; expected {plan.n} "
                         f"rows (one per particle) of {numel} (the shape of its value, "
-                        f"{describe_shape(val.tshape)})")
+                        f"{describe_shape(val.tshape)})"
+                    )
                 given = jnp.asarray(table.reshape((plan.n,) + val.tshape), self.dtype)
             if given is not None:  # the particles' values; free slots keep the computed ones
-                computed = given if given.shape[0] == self.n else \
-                    computed.at[:given.shape[0]].set(given)
+                computed = (
+                    given if given.shape[0] == self.n else computed.at[: given.shape[0]].set(given)
+                )
             fields[name] = computed
         return fields, variables
 
-    def init(self, params: dict[str, Any] | None = None, key: jax.Array | None = None,
-             neighbours=None) -> State:
+    def init(
+        self, params: dict[str, Any] | None = None, key: jax.Array | None = None, neighbours=None
+    ) -> State:
         """The initial state (carried fields only; see :meth:`frozen` for the others).
 
         ``neighbours`` gives a ready neighbour list instead of allocating one on the host
@@ -206,22 +244,31 @@ class Program:
         for name in self.plan.history:
             history[name] = fields[name] if name in fields else variables[name]
             if name in fields and name not in carried:
-                raise CaseError(f"'{name}' is read before its last assignment, but no "
-                                "equation assigns it")
+                raise CaseError(
+                    f"'{name}' is read before its last assignment, but no equation assigns it"
+                )
         alive = None
         if self.slot_alive is not None:
             alive = jnp.asarray(self.slot_alive)
-        elif (self.plan.domain is not None and "cutoff" in self.plan.domain.boundary
-                and self.plan.r_assigned):  # particles can leave only if they move
+        elif (
+            self.plan.domain is not None
+            and "cutoff" in self.plan.domain.boundary
+            and self.plan.r_assigned
+        ):  # particles can leave only if they move
             alive = jnp.ones((self.n,), bool)
-        counters = {unconverged_key(b.name): jnp.zeros((), jnp.int32)
-                    for b in self.plan.iterations}
+        counters = {unconverged_key(b.name): jnp.zeros((), jnp.int32) for b in self.plan.iterations}
         counters.update(population.initial_counters(self.plan))
-        state = State(fields=carried, variables=variables, history=history,
-                      time=jnp.zeros((), self.dtype), step=jnp.zeros((), jnp.int32),
-                      substeps=jnp.zeros((), jnp.int32),
-                      key=jax.random.fold_in(key, 2) if self.plan.random else None,
-                      alive=alive, counters=counters)
+        state = State(
+            fields=carried,
+            variables=variables,
+            history=history,
+            time=jnp.zeros((), self.dtype),
+            step=jnp.zeros((), jnp.int32),
+            substeps=jnp.zeros((), jnp.int32),
+            key=jax.random.fold_in(key, 2) if self.plan.random else None,
+            alive=alive,
+            counters=counters,
+        )
         if neighbours is not None:
             return state.replace(neighbours=neighbours)
         if self.interactions is not None:
@@ -242,11 +289,20 @@ class Program:
 
         fields = {k: pad(v, -1 if k == "id" else 0) for k, v in state.fields.items()}
         if "r" in fields:  # free slots are parked like the initial ones
-            fields["r"] = fields["r"].at[old:].set(jnp.asarray(
-                self.slot_r[old:, 0] if self.plan.dim == 1 else self.slot_r[old:], self.dtype))
+            fields["r"] = (
+                fields["r"]
+                .at[old:]
+                .set(
+                    jnp.asarray(
+                        self.slot_r[old:, 0] if self.plan.dim == 1 else self.slot_r[old:],
+                        self.dtype,
+                    )
+                )
+            )
         history = {k: pad(v) if k in state.fields else v for k, v in state.history.items()}
-        new = state.replace(fields=fields, history=history, alive=pad(state.alive, False),
-                            neighbours=None)
+        new = state.replace(
+            fields=fields, history=history, alive=pad(state.alive, False), neighbours=None
+        )
         if self.interactions is not None:
             new = self.interactions.attach(new, self.all_fields(params, new))
         return new
@@ -279,16 +335,33 @@ class Program:
         consts = self.constants(params) if constants is None else constants
         frozen = self.frozen(params) if frozen is None else frozen
         fields = {**frozen, **state.fields}
-        ctx = SceneContext(self.registry, self.dtype, self.n or None, fields=fields,
-                           variables=dict(state.variables), history=dict(state.history),
-                           constants=consts, builtins=self._builtins(state), alive=state.alive,
-                           per_particle=True)
+        ctx = SceneContext(
+            self.registry,
+            self.dtype,
+            self.n or None,
+            fields=fields,
+            variables=dict(state.variables),
+            history=dict(state.history),
+            constants=consts,
+            builtins=self._builtins(state),
+            alive=state.alive,
+            per_particle=True,
+        )
         changing = set(self.carried) | {v.name for v in self.plan.variables}
         return self.interactions.frame_presets(
-            state, fields, lambda expr: evaluate_expression(expr, ctx), changing)
+            state, fields, lambda expr: evaluate_expression(expr, ctx), changing
+        )
 
-    def equations(self, params, state: State, frozen=None, write_case=None,
-                  constants=None, presets=None, differentiable: bool = False) -> State:
+    def equations(
+        self,
+        params,
+        state: State,
+        frozen=None,
+        write_case=None,
+        constants=None,
+        presets=None,
+        differentiable: bool = False,
+    ) -> State:
         """One step's blocks in the Plan's order: the ``integrate`` block (if any), then each
         equation and iterate block of ``equations``.
 
@@ -305,11 +378,19 @@ class Program:
         key = step_key = None
         if state.key is not None:
             key, step_key = jax.random.split(state.key)
-        ctx = SceneContext(self.registry, self.dtype, self.n or None, fields=fields,
-                           variables=dict(state.variables), history=dict(state.history),
-                           constants=consts, builtins=self._builtins(state, write_case),
-                           key=step_key, alive=state.alive,
-                           symmetric={f.name: f.symmetric for f in plan.fields})
+        ctx = SceneContext(
+            self.registry,
+            self.dtype,
+            self.n or None,
+            fields=fields,
+            variables=dict(state.variables),
+            history=dict(state.history),
+            constants=consts,
+            builtins=self._builtins(state, write_case),
+            key=step_key,
+            alive=state.alive,
+            symmetric={f.name: f.symmetric for f in plan.fields},
+        )
         ctx.state, ctx.write_case = state, write_case
         ctx.counters = dict(state.counters)
         if self.interactions is not None:
@@ -328,18 +409,24 @@ class Program:
         nbrs = state.neighbours
         if self.interactions is not None:
             nbrs = self.interactions.finish(ctx.interactions)
-        return state.replace(fields={k: fields[k] for k in state.fields},
-                             variables=ctx.variables, history=ctx.history,
-                             key=key if key is not None else state.key, alive=ctx.alive(),
-                             neighbours=nbrs, counters=ctx.counters)
+        return state.replace(
+            fields={k: fields[k] for k in state.fields},
+            variables=ctx.variables,
+            history=ctx.history,
+            key=key if key is not None else state.key,
+            alive=ctx.alive(),
+            neighbours=nbrs,
+            counters=ctx.counters,
+        )
 
     def set_alive(self, ctx, alive) -> None:
         """Population blocks changed the alive mask: update the context and the neighbours."""
         ctx._alive = alive
         ctx.builtins = self._builtins(ctx.state.replace(alive=alive), ctx.write_case)
         if ctx.interactions is not None:  # positions of new particles; the list is rebuilt
-            ctx.interactions = self.interactions.after_assign(ctx.interactions, "r", ctx.fields,
-                                                              alive)
+            ctx.interactions = self.interactions.after_assign(
+                ctx.interactions, "r", ctx.fields, alive
+            )
 
     def value_of(self, ctx, name: str, target: str, expr, where: str):
         """Evaluate ``expr`` as the new value of ``name`` (see :meth:`_value`)."""
@@ -353,16 +440,23 @@ class Program:
         want = self.target_shape(name, target)
         if val.tshape != want:
             raise SFLShapeError(
-                f"this gives {describe_shape(val.tshape)}, but '{name}' is "
-                f"{describe_shape(want)}", expr.text, expr.root.span[0], expr.root.span[1],
-                where=where)
+                f"this gives {describe_shape(val.tshape)}, but '{name}' is {describe_shape(want)}",
+                expr.text,
+                expr.root.span[0],
+                expr.root.span[1],
+                where=where,
+            )
         if per_particle:
             return jnp.asarray(ctx.per_particle_data(val), self.dtype)
         if val.per_particle:
             raise SFLArgumentError(
                 f"'{name}' is a variable (one value), but this gives a value per particle; "
-                "reduce it with fmin, fmax, fsum or fmean", expr.text, expr.root.span[0],
-                expr.root.span[1], where=where)
+                "reduce it with fmin, fmax, fsum or fmean",
+                expr.text,
+                expr.root.span[0],
+                expr.root.span[1],
+                where=where,
+            )
         return jnp.asarray(val.data, self.dtype)
 
     def _condition(self, ctx, eq):
@@ -371,12 +465,20 @@ class Program:
         if cval.tshape != ():
             raise SFLShapeError(
                 f"a condition must be a scalar (true where non-zero), but this gives "
-                f"{describe_shape(cval.tshape)}", eq.condition.text, eq.condition.root.span[0],
-                eq.condition.root.span[1], where=eq.where + " condition")
+                f"{describe_shape(cval.tshape)}",
+                eq.condition.text,
+                eq.condition.root.span[0],
+                eq.condition.root.span[1],
+                where=eq.where + " condition",
+            )
         if eq.target == "variable" and cval.per_particle:
             raise SFLArgumentError(
                 "the condition of a variable equation must be one value, not one per particle",
-                eq.condition.text, 0, len(eq.condition.text), where=eq.where)
+                eq.condition.text,
+                0,
+                len(eq.condition.text),
+                where=eq.where,
+            )
         return _first(jnp.asarray(cval.data)) != 0
 
     def _assign(self, ctx, name: str, target: str, new, mask=None) -> None:
@@ -408,8 +510,9 @@ class Program:
         else:
             ctx.variables[name] = new
         if ctx.interactions is not None:
-            ctx.interactions = self.interactions.after_assign(ctx.interactions, name, ctx.fields,
-                                                               ctx.alive())
+            ctx.interactions = self.interactions.after_assign(
+                ctx.interactions, name, ctx.fields, ctx.alive()
+            )
 
     def _solve(self, ctx, equations) -> None:
         """Solve a list of equations in order."""
@@ -433,8 +536,11 @@ class Program:
         cached = None if pc is None else pc.snapshot()
 
         def save():
-            return ({n: ctx.fields[n] for n in f_names}, {n: ctx.variables[n] for n in v_names},
-                    {n: ctx.history[n] for n in h_names})
+            return (
+                {n: ctx.fields[n] for n in f_names},
+                {n: ctx.variables[n] for n in v_names},
+                {n: ctx.history[n] for n in h_names},
+            )
 
         def load(values):
             f, v, h = values
@@ -454,6 +560,7 @@ class Program:
         start = save()
         false = jnp.zeros((), bool)
         if differentiable:
+
             def body(carry, _):
                 values, count, done = carry
                 new, ok = one_pass(values)
@@ -461,9 +568,10 @@ class Program:
                 return (values, count + (~done).astype(jnp.int32), done | ok), None
 
             (values, count, done), _ = jax.lax.scan(
-                body, (start, jnp.zeros((), jnp.int32), false), None,
-                length=block.max_iterations)
+                body, (start, jnp.zeros((), jnp.int32), false), None, length=block.max_iterations
+            )
         else:
+
             def cond(carry):
                 _, count, done = carry
                 return (~done) & (count < block.max_iterations)
@@ -474,7 +582,8 @@ class Program:
                 return new, count + 1, ok
 
             values, count, done = jax.lax.while_loop(
-                cond, body, (start, jnp.zeros((), jnp.int32), false))
+                cond, body, (start, jnp.zeros((), jnp.int32), false)
+            )
         load(values)
         key = unconverged_key(block.name)
         ctx.counters[key] = ctx.counters[key] + (~done).astype(jnp.int32)
@@ -488,9 +597,13 @@ class Program:
             what = "a value per particle" if val.per_particle else describe_shape(val.tshape)
             raise SFLShapeError(
                 f"the 'until' condition of an iterate block must be one value (true or false) "
-                f"for the whole scene, but this gives {what}", expr.text, expr.root.span[0],
-                expr.root.span[1], where=block.where, hint="reduce it over the particles, e.g. "
-                "lt(fmax(abs(h - h_prev)), 1e-10)")
+                f"for the whole scene, but this gives {what}",
+                expr.text,
+                expr.root.span[0],
+                expr.root.span[1],
+                where=block.where,
+                hint="reduce it over the particles, e.g. lt(fmax(abs(h - h_prev)), 1e-10)",
+            )
         return jnp.asarray(val.data).reshape(-1)[0] != 0
 
     def _integrate(self, ctx, block) -> None:
@@ -502,10 +615,12 @@ class Program:
         """
         a, b, c = block.tableau
         dt = ctx.variables["dt"]
-        y0 = {r.name: (ctx.fields[r.name] if r.target != "variable" else ctx.variables[r.name])
-              for r in block.rates}
+        y0 = {
+            r.name: (ctx.fields[r.name] if r.target != "variable" else ctx.variables[r.name])
+            for r in block.rates
+        }
         t0 = ctx.variables[block.time] if block.time else None
-        jumps0 = ctx.fields.get("periodic_jump")   # stage positions must not count wraps
+        jumps0 = ctx.fields.get("periodic_jump")  # stage positions must not count wraps
         ks = []
         for s in range(len(b)):
             if s > 0:
@@ -516,8 +631,9 @@ class Program:
             if block.time:
                 ctx.variables[block.time] = t0 + c[s] * dt
             self._solve(ctx, block.stage)
-            ks.append({r.name: self._value(ctx, r.name, r.target, r.rate, r.where)
-                       for r in block.rates})
+            ks.append(
+                {r.name: self._value(ctx, r.name, r.target, r.rate, r.where) for r in block.rates}
+            )
         if jumps0 is not None:
             ctx.fields["periodic_jump"] = jumps0
         for r in block.rates:
@@ -538,8 +654,17 @@ class Program:
             r2, jumps = r2[:, 0], jumps[:, 0]
         return r2, (alive2 if alive is not None else None), jumps
 
-    def step(self, params, state: State, dt=None, write_case=None, frozen=None,
-             constants=None, presets=None, differentiable: bool = False) -> State:
+    def step(
+        self,
+        params,
+        state: State,
+        dt=None,
+        write_case=None,
+        frozen=None,
+        constants=None,
+        presets=None,
+        differentiable: bool = False,
+    ) -> State:
         """One time step of length ``dt`` (default: the state's ``dt``).
 
         ``dt`` overrides the step length for this step only (the run loop shortens the last
@@ -550,14 +675,25 @@ class Program:
         dt_use = dt_cur if dt is None else jnp.asarray(dt, self.dtype)
         wc = jnp.zeros((), self.dtype) if write_case is None else write_case
         state = state.replace(variables={**state.variables, "dt": dt_use})
-        new = self.equations(params, state, frozen=frozen, write_case=wc, constants=constants,
-                             presets=presets, differentiable=differentiable)
+        new = self.equations(
+            params,
+            state,
+            frozen=frozen,
+            write_case=wc,
+            constants=constants,
+            presets=presets,
+            differentiable=differentiable,
+        )
         dt_after = new.variables["dt"]
         if self.plan.dt_mode == "fixed":
             dt_after = dt_cur
         else:
-            dt_after = jnp.where(dt_after == dt_use, dt_cur, dt_after) if dt is not None \
-                else dt_after
-        return new.replace(variables={**new.variables, "dt": dt_after},
-                           time=state.time + dt_use, step=state.step + 1,
-                           substeps=state.substeps + 1)
+            dt_after = (
+                jnp.where(dt_after == dt_use, dt_cur, dt_after) if dt is not None else dt_after
+            )
+        return new.replace(
+            variables={**new.variables, "dt": dt_after},
+            time=state.time + dt_use,
+            step=state.step + 1,
+            substeps=state.substeps + 1,
+        )

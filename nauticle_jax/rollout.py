@@ -55,7 +55,8 @@ def raise_on_overflow(flag, capacity: int) -> None:
             f"{OVERFLOW_MESSAGE} ({capacity} neighbours per particle): particles came closer "
             "than the list allows, so its values and gradients would use an incomplete list "
             "and none is returned. Give more room with Rollout(..., neighbour_capacity=K), "
-            f"e.g. K = {2 * capacity}, or a larger domain.skin")
+            f"e.g. K = {2 * capacity}, or a larger domain.skin"
+        )
 
 
 def fixed_dt_form(scene, dt: float):
@@ -66,8 +67,7 @@ def fixed_dt_form(scene, dt: float):
     case = scene.case
     equations = tuple(e for e in case.equations if e.equation.lhs != "dt")
     text = Text(parse(repr(float(dt))), Located("fixed-dt form", None, "dt"))
-    variables = tuple(Definition("dt", text, v.at) if v.name == "dt" else v
-                      for v in case.variables)
+    variables = tuple(Definition("dt", text, v.at) if v.name == "dt" else v for v in case.variables)
     if not any(v.name == "dt" for v in variables):
         variables = (Definition("dt", text, text.at),) + variables
     return Scene(replace(case, equations=equations, variables=variables), scene.precision)
@@ -75,8 +75,11 @@ def fixed_dt_form(scene, dt: float):
 
 def _float_leaves_stop(state):
     return jax.tree_util.tree_map(
-        lambda x: jax.lax.stop_gradient(x) if jnp.issubdtype(jnp.asarray(x).dtype,
-                                                             jnp.floating) else x, state)
+        lambda x: (
+            jax.lax.stop_gradient(x) if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else x
+        ),
+        state,
+    )
 
 
 def raise_out_of_slots(needed, capacity: int) -> None:
@@ -105,10 +108,19 @@ class Rollout:
     given (then its fixed-dt form is used).
     """
 
-    def __init__(self, scene, *, steps: int | None = None, t_end: float | None = None,
-                 observables: list[str] | dict[str, str] | None = None, every: int = 1,
-                 checkpoint: str | None = "step", window: int | None = None,
-                 dt: float | None = None, neighbour_capacity: int | None = None):
+    def __init__(
+        self,
+        scene,
+        *,
+        steps: int | None = None,
+        t_end: float | None = None,
+        observables: list[str] | dict[str, str] | None = None,
+        every: int = 1,
+        checkpoint: str | None = "step",
+        window: int | None = None,
+        dt: float | None = None,
+        neighbour_capacity: int | None = None,
+    ):
         if scene.plan.dt_mode == "variable":
             if dt is None:
                 who = ", ".join(e.name for e in scene.plan.equations if e.lhs == "dt")
@@ -116,7 +128,8 @@ class Rollout:
                     f"this scene has a variable time step (equation {who} assigns dt): its "
                     "frames are while-loops, which reverse-mode differentiation cannot go "
                     "through. Use the fixed-dt form: pass dt=... (nauticle fit --dt ...); "
-                    "the dt equation is then dropped and every step has that length")
+                    "the dt equation is then dropped and every step has that length"
+                )
             scene = fixed_dt_form(scene, dt)
         elif dt is not None and dt != scene.plan.dt:
             scene = fixed_dt_form(scene, dt)
@@ -147,9 +160,14 @@ class Rollout:
             fields = scene.program.all_fields(scene.params, scene.state)
             r = jnp.asarray(fields["r"]).reshape(len(fields["r"]), -1)
             nl = self.neighbours
-            self.neighbours = nb.allocate_sized(inter.spec, r, scene.state.alive,
-                                                int(neighbour_capacity), nl.ghost_capacity,
-                                                nl.cell_capacity)
+            self.neighbours = nb.allocate_sized(
+                inter.spec,
+                r,
+                scene.state.alive,
+                int(neighbour_capacity),
+                nl.ghost_capacity,
+                nl.cell_capacity,
+            )
         self._fn = xla.jit(self._run)
 
     def initial_state(self, params):
@@ -158,8 +176,10 @@ class Rollout:
 
     def observe(self, params, state) -> dict[str, jax.Array]:
         """Every observable on one state."""
-        return {k: jnp.asarray(self.scene.evaluate_global(e, state, params))
-                for k, e in self.observables.items()}
+        return {
+            k: jnp.asarray(self.scene.evaluate_global(e, state, params))
+            for k, e in self.observables.items()
+        }
 
     def _run(self, params, state=None):
         prog = self.scene.program
@@ -170,8 +190,16 @@ class Rollout:
         dt = jnp.asarray(self.dt, prog.dtype)
 
         def one_step(s, _):
-            return prog.step(params, s, dt, None, frozen=frozen, constants=consts,
-                             presets=presets, differentiable=True), None
+            return prog.step(
+                params,
+                s,
+                dt,
+                None,
+                frozen=frozen,
+                constants=consts,
+                presets=presets,
+                differentiable=True,
+            ), None
 
         if self.checkpoint == "step":
             one_step = jax.checkpoint(one_step)
@@ -184,6 +212,7 @@ class Rollout:
             block = jax.checkpoint(block)
 
         if self.window:
+
             def windowed(s, _):
                 s = _float_leaves_stop(s)
                 return jax.lax.scan(block, s, None, length=self.window)
@@ -221,15 +250,20 @@ class Rollout:
         """Compiled memory of ``jax.grad(loss)`` (bytes), from XLA's memory analysis."""
         compiled = xla.jit(jax.grad(loss)).lower(self.scene.params).compile()
         stats = compiled.memory_analysis()
-        return {"temp_bytes": int(stats.temp_size_in_bytes),
-                "argument_bytes": int(stats.argument_size_in_bytes),
-                "output_bytes": int(stats.output_size_in_bytes)}
+        return {
+            "temp_bytes": int(stats.temp_size_in_bytes),
+            "argument_bytes": int(stats.argument_size_in_bytes),
+            "output_bytes": int(stats.output_size_in_bytes),
+        }
 
 
 def interpolate(times: np.ndarray, series: jax.Array, at: np.ndarray) -> jax.Array:
     """Linear interpolation of a recorded scalar series to other times (differentiable)."""
-    return jnp.interp(jnp.asarray(at, series.dtype), jnp.asarray(times, series.dtype),
-                      series.reshape(series.shape[0]))
+    return jnp.interp(
+        jnp.asarray(at, series.dtype),
+        jnp.asarray(times, series.dtype),
+        series.reshape(series.shape[0]),
+    )
 
 
 def first_nonfinite_gradient(loss_upto, params, points: int) -> tuple[str, int] | None:
@@ -239,6 +273,7 @@ def first_nonfinite_gradient(loss_upto, params, points: int) -> tuple[str, int] 
     a rollout that stops there (a later non-finite derivative would otherwise leak in as
     0 * inf). Bisection: about log2(points) gradient evaluations.
     """
+
     def grad(k):
         return jax.grad(lambda p: loss_upto(p, k))(params)
 
@@ -247,7 +282,7 @@ def first_nonfinite_gradient(loss_upto, params, points: int) -> tuple[str, int] 
     if not bad:
         return None
     name = bad[0]
-    lo, hi = 0, points           # finite with lo points, non-finite with hi points
+    lo, hi = 0, points  # finite with lo points, non-finite with hi points
     while hi - lo > 1:
         mid = (lo + hi) // 2
         if np.all(np.isfinite(np.asarray(grad(mid)[name]))):
@@ -262,7 +297,8 @@ def as_params(scene, values: dict[str, Any]) -> dict[str, jax.Array]:
     out = dict(scene.params)
     for k, v in values.items():
         if k not in out:
-            raise GradientError(f"'{k}' is not a parameter of the scene; parameters are "
-                                f"{sorted(out)}")
+            raise GradientError(
+                f"'{k}' is not a parameter of the scene; parameters are {sorted(out)}"
+            )
         out[k] = jnp.asarray(v, scene.program.dtype)
     return out

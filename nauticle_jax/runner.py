@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import math
 import time as wallclock
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -19,10 +20,17 @@ import numpy as np
 from . import population, xla
 from .errors import CapacityError, DivergenceError, ResumeError
 from .frames import FrameRunner, fixed_steps, output_times
-from .output import (H5_NAME, H5Store, SeriesWriter, key_from_array, key_to_array,
-                     read_checkpoint, scene_attrs, write_vtk)
+from .output import (
+    H5_NAME,
+    H5Store,
+    SeriesWriter,
+    key_from_array,
+    key_to_array,
+    read_checkpoint,
+    scene_attrs,
+    write_vtk,
+)
 from .state import State
-
 
 MAX_REALLOCATIONS = 8
 GROWTH = 1.5  # particle slots grow at least this much when a frame runs out of them
@@ -39,9 +47,9 @@ class FrameInfo:
     total_steps: int
     frame_seconds: float
     elapsed: float
-    state: Any = None           # the state at the end of the frame (on the device)
-    left: int = 0               # particles that left through cutoff boundaries in this frame
-    alive: int | None = None    # live particles after the frame (None: no cutoff boundary)
+    state: Any = None  # the state at the end of the frame (on the device)
+    left: int = 0  # particles that left through cutoff boundaries in this frame
+    alive: int | None = None  # live particles after the frame (None: no cutoff boundary)
     unconverged: dict[str, int] = field(default_factory=dict)  # iterate block -> steps of
     #                             this frame in which it reached max_iterations unconverged
 
@@ -67,7 +75,7 @@ def _host(tree):
 def unconverged_counts(state: State) -> dict[str, int]:
     """Iterate block -> steps since the run started in which it did not converge."""
     prefix = "unconverged:"
-    return {k[len(prefix):]: int(v) for k, v in state.counters.items() if k.startswith(prefix)}
+    return {k[len(prefix) :]: int(v) for k, v in state.counters.items() if k.startswith(prefix)}
 
 
 def first_bad(state: State) -> tuple[str, int | None] | None:
@@ -90,15 +98,26 @@ def first_bad(state: State) -> tuple[str, int | None] | None:
 class Runner:
     """Runs a :class:`~nauticle_jax.scene.Scene` frame by frame, writing outputs."""
 
-    def __init__(self, scene, out_dir: str | Path | None, params=None, *, vtk: bool = True,
-                 hdf5: bool = True, progress: Callable[[FrameInfo], None] | None = None):
+    def __init__(
+        self,
+        scene,
+        out_dir: str | Path | None,
+        params=None,
+        *,
+        vtk: bool = True,
+        hdf5: bool = True,
+        progress: Callable[[FrameInfo], None] | None = None,
+    ):
         self.scene = scene
         self.program = scene.program
         self.plan = scene.plan
         # parameters as strong arrays of the scene's dtype (a weakly typed Python float would
         # change the compiled signature and recompile)
-        self.params = scene.params if params is None else {
-            k: jnp.asarray(v, scene.program.dtype) for k, v in params.items()}
+        self.params = (
+            scene.params
+            if params is None
+            else {k: jnp.asarray(v, scene.program.dtype) for k, v in params.items()}
+        )
         self.custom_params = params is not None
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.vtk = vtk and self.out_dir is not None
@@ -127,25 +146,40 @@ class Runner:
         variables = {k: np.asarray(v) for k, v in _host(state.variables).items()}
         alive = None if state.alive is None else np.asarray(state.alive)
         if self.vtk and self.plan.n:
-            vtk_fields = {"id": np.arange(self.plan.n, dtype=float),
-                          "gid": np.asarray(self.scene.setup.gid, dtype=float),
-                          **{k: v for k, v in fields.items() if k != "r"}}  # carried ids win
-            write_vtk(self._vtk_name(index), fields["r"], vtk_fields,
-                      binary=self.plan.output_format == "binary", alive=alive)
+            vtk_fields = {
+                "id": np.arange(self.plan.n, dtype=float),
+                "gid": np.asarray(self.scene.setup.gid, dtype=float),
+                **{k: v for k, v in fields.items() if k != "r"},
+            }  # carried ids win
+            write_vtk(
+                self._vtk_name(index),
+                fields["r"],
+                vtk_fields,
+                binary=self.plan.output_format == "binary",
+                alive=alive,
+            )
         if self.hdf5:
-            self.store.append_frame(index, float(state.time), int(state.step), fields, variables,
-                                    alive)
+            self.store.append_frame(
+                index, float(state.time), int(state.step), fields, variables, alive
+            )
 
     def _checkpoint(self, index: int, state: State) -> None:
         if not self.hdf5:
             return
         st = _host(state.replace(neighbours=None, key=None))
-        payload = {"index": index, "time": np.asarray(st.time), "step": np.asarray(st.step),
-                   "substeps": np.asarray(st.substeps), "fields": st.fields,
-                   "variables": st.variables, "history": st.history,
-                   "key": key_to_array(state.key), "alive": st.alive,
-                   "counters": st.counters,
-                   "params": {k: np.asarray(v) for k, v in _host(self.params).items()}}
+        payload = {
+            "index": index,
+            "time": np.asarray(st.time),
+            "step": np.asarray(st.step),
+            "substeps": np.asarray(st.substeps),
+            "fields": st.fields,
+            "variables": st.variables,
+            "history": st.history,
+            "key": key_to_array(state.key),
+            "alive": st.alive,
+            "counters": st.counters,
+            "params": {k: np.asarray(v) for k, v in _host(self.params).items()},
+        }
         self.store.save_checkpoint(payload)
 
     def _open(self, resume: bool) -> tuple[State, int]:
@@ -157,8 +191,10 @@ class Runner:
         h5 = self.out_dir / H5_NAME
         if resume:
             if not h5.is_file():
-                raise ResumeError(f"cannot resume: {h5} does not exist (was the run started with "
-                                  f"-o {self.out_dir}?)")
+                raise ResumeError(
+                    f"cannot resume: {h5} does not exist (was the run started with "
+                    f"-o {self.out_dir}?)"
+                )
             payload, attrs = read_checkpoint(h5)
             state = self.restore(payload)
             self.store = H5Store(h5, "a")
@@ -168,10 +204,12 @@ class Runner:
         if self.hdf5:
             self.store = H5Store(h5, "w")
             from . import __version__
+
             self.store.write_header(
                 scene_attrs(self.scene.case, plan, self.scene.setup, plan.dtype, __version__),
                 np.arange(plan.n) if plan.n and not plan.population else None,
-                self.scene.setup.gid)
+                self.scene.setup.gid,
+            )
         self.series = SeriesWriter(self.out_dir, [o.file for o in plan.outputs])
         return self._initial_state(), plan.file_start
 
@@ -185,14 +223,20 @@ class Runner:
     def restore(self, payload: dict[str, Any]) -> State:
         """A State from a checkpoint payload, checked against this scene."""
         template = self.scene.state
+
         def check(kind, stored, wanted):
             for k, v in wanted.items():
                 if k not in stored:
-                    raise ResumeError(f"the checkpoint has no {kind} '{k}': the scene changed "
-                                      "too much to resume (start a new run)")
+                    raise ResumeError(
+                        f"the checkpoint has no {kind} '{k}': the scene changed "
+                        "too much to resume (start a new run)"
+                    )
                 if np.shape(stored[k]) != tuple(v.shape):
-                    raise ResumeError(f"{kind} '{k}' has shape {np.shape(stored[k])} in the "
-                                      f"checkpoint but {tuple(v.shape)} in the scene")
+                    raise ResumeError(
+                        f"{kind} '{k}' has shape {np.shape(stored[k])} in the "
+                        f"checkpoint but {tuple(v.shape)} in the scene"
+                    )
+
         for kind, key in (("field", "fields"), ("variable", "variables"), ("history", "history")):
             check(kind, payload.get(key, {}), getattr(template, key))
         dtype = self.program.dtype
@@ -200,15 +244,20 @@ class Runner:
             fields={k: jnp.asarray(payload["fields"][k], dtype) for k in template.fields},
             variables={k: jnp.asarray(payload["variables"][k], dtype) for k in template.variables},
             history={k: jnp.asarray(payload["history"][k], dtype) for k in template.history},
-            time=jnp.asarray(payload["time"], dtype), step=jnp.asarray(payload["step"], jnp.int32),
+            time=jnp.asarray(payload["time"], dtype),
+            step=jnp.asarray(payload["step"], jnp.int32),
             substeps=jnp.asarray(payload["substeps"], jnp.int32),
             key=key_from_array(payload.get("key")) if template.key is not None else None,
             alive=(jnp.asarray(payload["alive"], bool) if template.alive is not None else None),
-            counters={k: jnp.asarray(payload.get("counters", {}).get(k, 0), jnp.int32)
-                      for k in template.counters})
+            counters={
+                k: jnp.asarray(payload.get("counters", {}).get(k, 0), jnp.int32)
+                for k in template.counters
+            },
+        )
         if self.program.interactions is not None:
             state = self.program.interactions.attach(
-                state, self.program.all_fields(self.params, state))
+                state, self.program.all_fields(self.params, state)
+            )
         return state
 
     # --- the loop ---------------------------------------------------------------------------
@@ -221,8 +270,11 @@ class Runner:
             key = (max(counts), len(set(counts)) > 1)
         cache = self.scene.frame_runners
         if key not in cache:
-            cache[key] = FrameRunner(self.program, *key) if key[0] != "variable" else \
-                FrameRunner(self.program)
+            cache[key] = (
+                FrameRunner(self.program, *key)
+                if key[0] != "variable"
+                else FrameRunner(self.program)
+            )
         return cache[key]
 
     def diagnose(self, start: State, t_start: float, t_end: float) -> tuple:
@@ -241,13 +293,22 @@ class Runner:
             else:
                 dt_cur = float(state.variables["dt"])
                 if not np.isfinite(dt_cur) or dt_cur <= 0:
-                    return int(state.step), float(state.time), "dt", None, \
-                        f"the time step became {dt_cur:g}"
+                    return (
+                        int(state.step),
+                        float(state.time),
+                        "dt",
+                        None,
+                        f"the time step became {dt_cur:g}",
+                    )
                 to_next = t_end - t
                 last = dt_cur >= to_next - dt_cur / 1e4
                 dt = to_next if last else dt_cur
-            state = step(self.params, state, jnp.asarray(dt, prog.dtype),
-                         jnp.asarray(float(last), prog.dtype))
+            state = step(
+                self.params,
+                state,
+                jnp.asarray(dt, prog.dtype),
+                jnp.asarray(float(last), prog.dtype),
+            )
             t = t_end if last else t + dt
             k += 1
             bad = first_bad(state)
@@ -283,19 +344,24 @@ class Runner:
                         raise CapacityError(
                             f"the neighbour list or the particle slots overflowed "
                             f"{MAX_REALLOCATIONS} times in the frame ending at t = {t_end:g}; "
-                            "particles are clumping, which usually means the scene is unstable")
+                            "particles are clumping, which usually means the scene is unstable"
+                        )
                     if self._out_of_slots(res):
                         state = self._grow(state, population.capacity_needed(res.state))
                     else:
                         state = self.program.interactions.reallocate(
-                            state, self.program.all_fields(self.params, state))
+                            state, self.program.all_fields(self.params, state)
+                        )
                     runner = self._frame_runner(t, [x for x in times if x >= t_end])
                     res = runner.run_frame(self.params, state, t, t_end)
                 if not res.finite:
                     self._diverged(state, t, t_end, res)
                 before = unconverged_counts(state)
-                unconverged = {k: v - before[k] for k, v in unconverged_counts(res.state).items()
-                               if v > before[k]}
+                unconverged = {
+                    k: v - before[k]
+                    for k, v in unconverged_counts(res.state).items()
+                    if v > before[k]
+                }
                 left, alive = 0, None
                 if res.state.alive is not None:
                     alive = int(np.sum(np.asarray(res.state.alive)))
@@ -314,11 +380,24 @@ class Runner:
                 result.frames += 1
                 if self.progress is not None:
                     now = wallclock.perf_counter()
-                    self.progress(FrameInfo(index, t, plan.simulated_time, res.steps, total_steps,
-                                            now - tick, now - started, state, left, alive,
-                                            unconverged))
+                    self.progress(
+                        FrameInfo(
+                            index,
+                            t,
+                            plan.simulated_time,
+                            res.steps,
+                            total_steps,
+                            now - tick,
+                            now - started,
+                            state,
+                            left,
+                            alive,
+                            unconverged,
+                        )
+                    )
                 if plan.run_condition is not None and not self.scene.evaluate_global(
-                        plan.run_condition, state, self.params):
+                    plan.run_condition, state, self.params
+                ):
                     break
         finally:
             if self.store is not None:
@@ -348,6 +427,12 @@ class Runner:
             raise DivergenceError(step, time, name, particle, detail, saved=saved)
         bad = first_bad(res.state)
         name, particle = bad if bad is not None else ("dt", None)
-        raise DivergenceError(None, None, name, particle,
-                              f"somewhere between t = {t_start:.6g} and t = {t_end:.6g} (the "
-                              "step-by-step replay did not reproduce it)", saved=saved)
+        raise DivergenceError(
+            None,
+            None,
+            name,
+            particle,
+            f"somewhere between t = {t_start:.6g} and t = {t_end:.6g} (the "
+            "step-by-step replay did not reproduce it)",
+            saved=saved,
+        )

@@ -7,18 +7,19 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from operators import default_registry
 from sfl import SFLError, parse
 from sfl.errors import did_you_mean
 from sfl.evaluator import evaluate_expression
-from operators import default_registry
 from sfl.registry import Registry
 
 from .case import Case, Definition, Located, Text, load_case
@@ -89,13 +90,17 @@ def apply_overrides(case: Case, overrides: dict[str, Any] | None) -> Case:
             elif name == "dt":
                 variables.insert(0, Definition("dt", new, at))
             elif any(f.name == name for f in case.fields):
-                raise CaseError(f"--set {name}: '{name}' is a field; --set changes only "
-                                "constants, variables and parameter_space entries",
-                                hint=f"valid names: {', '.join(names)}")
+                raise CaseError(
+                    f"--set {name}: '{name}' is a field; --set changes only "
+                    "constants, variables and parameter_space entries",
+                    hint=f"valid names: {', '.join(names)}",
+                )
             else:
-                raise CaseError(f"--set {name}: no constant, variable or parameter_space entry "
-                                f"is called '{name}'{did_you_mean(name, names)}",
-                                hint=f"valid names: {', '.join(names)}")
+                raise CaseError(
+                    f"--set {name}: no constant, variable or parameter_space entry "
+                    f"is called '{name}'{did_you_mean(name, names)}",
+                    hint=f"valid names: {', '.join(names)}",
+                )
     return replace(case, constants=tuple(constants), variables=tuple(variables), parameters=params)
 
 
@@ -109,8 +114,10 @@ def _hot_start(case: Case, plan: Plan, setup: Setup) -> tuple[Plan, Setup, dict,
     if ic.file.suffix.lower() == ".vtk":
         data = read_vtk(ic.file, dim)
         variables, t0 = {}, 0.0
-        notes.append("hot start from VTK: particle fields restored; variables start from the "
-                     "scene's values and time from 0 (use an .h5 file to restore them too)")
+        notes.append(
+            "hot start from VTK: particle fields restored; variables start from the "
+            "scene's values and time from 0 (use an .h5 file to restore them too)"
+        )
     else:
         frame = read_h5_frame(ic.file, ic.frame)
         data, variables, t0 = frame["fields"], frame["variables"], frame["time"]
@@ -124,7 +131,9 @@ def _hot_start(case: Case, plan: Plan, setup: Setup) -> tuple[Plan, Setup, dict,
         if f.name in data:
             values[f.name] = np.asarray(data[f.name])
         else:
-            notes.append(f"hot start: '{f.name}' is not in the file; it starts from its scene value")
+            notes.append(
+                f"hot start: '{f.name}' is not in the file; it starts from its scene value"
+            )
     for name, v in variables.items():
         if plan.variable(name) is not None:
             values[name] = np.asarray(v)
@@ -144,8 +153,14 @@ class Scene:
     or differentiate them. ``step(params, state)`` is pure and jittable.
     """
 
-    def __init__(self, case: Case, precision: str = "double", registry: Registry | None = None,
-                 interactions_factory=None, capacity: int | None = None):
+    def __init__(
+        self,
+        case: Case,
+        precision: str = "double",
+        registry: Registry | None = None,
+        interactions_factory=None,
+        capacity: int | None = None,
+    ):
         self.case = case
         self.precision = precision
         self.registry = registry or default_registry()
@@ -157,12 +172,13 @@ class Scene:
             plan, setup, initial_values, t0, _ = _hot_start(case, plan, setup)
         if interactions_factory is None and plan.needs_neighbours:
             from .interactions import Interactions
+
             interactions_factory = Interactions.for_scene
         self.setup = setup
         self.program = Program(plan, setup, self.registry, initial_values, interactions_factory)
         self.plan = self.program.plan
         self.params: dict[str, jax.Array] = self.program.default_params()
-        self.frame_runners: dict = {}   # compiled frame programs, reused by every run
+        self.frame_runners: dict = {}  # compiled frame programs, reused by every run
         state = self.program.init(self.params)
         self.state: State = state.replace(time=jnp.asarray(t0, self.program.dtype))
         if self.plan.run_condition is not None:
@@ -170,17 +186,20 @@ class Scene:
 
     def _check_run_condition(self) -> None:
         """``run_simulation`` read during the run: its symbols and shape, checked abstractly."""
-        shape = jax.eval_shape(lambda s: self.evaluate_global(self.plan.run_condition, s),
-                               self.state).shape
+        shape = jax.eval_shape(
+            lambda s: self.evaluate_global(self.plan.run_condition, s), self.state
+        ).shape
         if shape != ():
             n = self.plan.n
-            what = ("a value per particle" if n and shape[:1] == (n,) else
-                    f"a value of shape {shape}")
+            what = (
+                "a value per particle" if n and shape[:1] == (n,) else f"a value of shape {shape}"
+            )
             raise self.case.parameters["run_simulation"].at.error(
                 f"run_simulation must be one value (true or false), but this gives {what}",
-                hint="reduce it over the particles with fmin, fmax, fsum or fmean")
+                hint="reduce it over the particles with fmin, fmax, fsum or fmean",
+            )
 
-    def with_capacity(self, capacity: int) -> "Scene":
+    def with_capacity(self, capacity: int) -> Scene:
         """The same scene with ``capacity`` particle slots (compiled anew)."""
         return Scene(self.case, self.precision, self.registry, self._factory, capacity)
 
@@ -209,20 +228,35 @@ class Scene:
             where = self.case.parameters["run_simulation"].at.describe()
         params = self.params if params is None else params
         prog = self.program
-        ctx = SceneContext(prog.registry, prog.dtype, prog.n or None,
-                           fields=prog.all_fields(params, state), variables=dict(state.variables),
-                           history=dict(state.history), constants=prog.constants(params),
-                           builtins=prog._builtins(state), alive=state.alive,
-                           interactions=None if prog.interactions is None else
-                           prog.interactions.begin(state, prog.all_fields(params, state)))
+        ctx = SceneContext(
+            prog.registry,
+            prog.dtype,
+            prog.n or None,
+            fields=prog.all_fields(params, state),
+            variables=dict(state.variables),
+            history=dict(state.history),
+            constants=prog.constants(params),
+            builtins=prog._builtins(state),
+            alive=state.alive,
+            interactions=None
+            if prog.interactions is None
+            else prog.interactions.begin(state, prog.all_fields(params, state)),
+        )
         val = evaluate_expression(expr, ctx, where=where)
         return val.data
 
     # --- running ----------------------------------------------------------------------------
-    def run(self, out_dir: str | Path | None = None, *, params: dict[str, Any] | None = None,
-            resume: bool = False, vtk: bool = True, hdf5: bool = True,
-            progress: Callable[[FrameInfo], None] | None = None,
-            max_frames: int | None = None) -> RunResult:
+    def run(
+        self,
+        out_dir: str | Path | None = None,
+        *,
+        params: dict[str, Any] | None = None,
+        resume: bool = False,
+        vtk: bool = True,
+        hdf5: bool = True,
+        progress: Callable[[FrameInfo], None] | None = None,
+        max_frames: int | None = None,
+    ) -> RunResult:
         """Run to ``simulated_time``; with ``out_dir``, write VTK frames, ``scene.h5`` and series.
 
         Raises :class:`~nauticle_jax.errors.DivergenceError` if a value becomes NaN/Inf
@@ -238,12 +272,16 @@ class Scene:
         prog = self.program
         jax.eval_shape(lambda p, s: prog.step(p, s), self.params, self.state)
         if self.plan.outputs:
-            jax.eval_shape(lambda p, s: Recorder(prog)._values(p, s, prog.frozen(p), None),
-                           self.params, self.state)
+            jax.eval_shape(
+                lambda p, s: Recorder(prog)._values(p, s, prog.frozen(p), None),
+                self.params,
+                self.state,
+            )
 
 
-def load(path: str | Path, overrides: dict[str, Any] | None = None,
-         precision: str = "double") -> Scene:
+def load(
+    path: str | Path, overrides: dict[str, Any] | None = None, precision: str = "double"
+) -> Scene:
     """Load, validate and compile a scene file.
 
     ``overrides`` replaces constants, variables or ``parameter_space`` entries, like

@@ -35,7 +35,7 @@ class State:
     neighbours: Any = None
     counters: dict[str, jax.Array] = field(default_factory=dict)
 
-    def replace(self, **changes) -> "State":
+    def replace(self, **changes) -> State:
         """A copy with some entries changed."""
         return replace(self, **changes)
 
@@ -54,6 +54,17 @@ class State:
 
 jax.tree_util.register_dataclass(
     State,
-    data_fields=["fields", "variables", "history", "time", "step", "substeps", "key", "alive",
-                 "neighbours", "counters"],
-    meta_fields=[])
+    data_fields=[
+        "fields",
+        "variables",
+        "history",
+        "time",
+        "step",
+        "substeps",
+        "key",
+        "alive",
+        "neighbours",
+        "counters",
+    ],
+    meta_fields=[],
+)

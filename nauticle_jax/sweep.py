@@ -33,8 +33,8 @@ from .errors import CapacityError, CaseError, StaticParameterError
 from .frames import FrameRunner, output_times
 from .state import State
 
-MEMORY_FRACTION = 0.25   # of the machine's available memory, for one chunk of runs
-STATE_OVERHEAD = 6       # working memory of a frame, in units of the state's size
+MEMORY_FRACTION = 0.25  # of the machine's available memory, for one chunk of runs
+STATE_OVERHEAD = 6  # working memory of a frame, in units of the state's size
 
 
 def parse_values(name: str, text: str) -> np.ndarray:
@@ -51,8 +51,10 @@ def parse_values(name: str, text: str) -> np.ndarray:
             return np.linspace(start, stop, count)
         return np.array([float(v) for v in text.split(",") if v.strip()])
     except ValueError:
-        raise CaseError(f"--param {name}={text}: expected START:STOP:COUNT (e.g. 0:20:41), a "
-                        "comma-separated list (e.g. 1,2) or one number") from None
+        raise CaseError(
+            f"--param {name}={text}: expected START:STOP:COUNT (e.g. 0:20:41), a "
+            "comma-separated list (e.g. 1,2) or one number"
+        ) from None
 
 
 @dataclass
@@ -60,11 +62,11 @@ class SweepResult:
     """Swept values against outputs: row k of ``values`` gave ``outputs[name][k]``."""
 
     names: list[str]
-    values: np.ndarray                      # (runs, len(names))
-    outputs: dict[str, np.ndarray]          # name -> (runs, *shape) at the end
-    history: dict[str, np.ndarray]          # name -> (frames, runs, *shape) at every frame
-    times: np.ndarray                       # (frames,) frame end times
-    diverged: np.ndarray                    # (runs,) bool
+    values: np.ndarray  # (runs, len(names))
+    outputs: dict[str, np.ndarray]  # name -> (runs, *shape) at the end
+    history: dict[str, np.ndarray]  # name -> (frames, runs, *shape) at every frame
+    times: np.ndarray  # (frames,) frame end times
+    diverged: np.ndarray  # (runs,) bool
     seconds: float
     chunks: int
     devices: int
@@ -124,8 +126,11 @@ class SweepResult:
         y = y or next(iter(self.outputs))
         others = [n for n in self.names if n != x]
         fig, ax = plt.subplots(figsize=(5.5, 3.8))
-        keys = sorted({tuple(row) for row in self.values[:, [self.names.index(o) for o in others]]}) \
-            if others else [()]
+        keys = (
+            sorted({tuple(row) for row in self.values[:, [self.names.index(o) for o in others]]})
+            if others
+            else [()]
+        )
         for key in keys:
             sel = np.ones(len(self.values), bool)
             for o, v in zip(others, key):
@@ -153,14 +158,18 @@ def _scene_with_leaves(scene, names: list[str]):
             raise StaticParameterError(
                 f"'{n}' decides a shape or a step count (domain, grid, output schedule, a fixed "
                 "dt or a kernel), so it cannot be swept in one vmapped program; run the values "
-                "one by one with --set")
+                "one by one with --set"
+            )
         if n not in plan.constants:
             kinds = "a variable" if plan.variable(n) else "a field" if plan.field(n) else None
             if kinds:
-                raise CaseError(f"'{n}' is {kinds}; only constants can be swept (declare "
-                                f"the value to sweep as a constant and use it in '{n}')")
-            raise CaseError(f"'{n}' is not a constant of the scene"
-                            f"{did_you_mean(n, plan.constants)}")
+                raise CaseError(
+                    f"'{n}' is {kinds}; only constants can be swept (declare "
+                    f"the value to sweep as a constant and use it in '{n}')"
+                )
+            raise CaseError(
+                f"'{n}' is not a constant of the scene{did_you_mean(n, plan.constants)}"
+            )
     derived = [n for n in names if n in plan.derived_constants]
     if not derived:
         return scene
@@ -194,9 +203,15 @@ def _shard(tree, mesh, spec_axes):
     return jax.tree_util.tree_map(put, tree, spec_axes, is_leaf=lambda x: x is None)
 
 
-def sweep(scene, grid: dict[str, Any], outputs: list[str] | None = None, *,
-          chunk: int | None = None, devices: list | None = None,
-          simulated_time: float | None = None) -> SweepResult:
+def sweep(
+    scene,
+    grid: dict[str, Any],
+    outputs: list[str] | None = None,
+    *,
+    chunk: int | None = None,
+    devices: list | None = None,
+    simulated_time: float | None = None,
+) -> SweepResult:
     """Run ``scene`` for every combination of the values in ``grid``; see the module docstring.
 
     ``outputs`` are SFL expressions evaluated at every frame and at the end (default: every
@@ -206,7 +221,7 @@ def sweep(scene, grid: dict[str, Any], outputs: list[str] | None = None, *,
     started = time.perf_counter()
     names = list(grid)
     scene = _scene_with_leaves(scene, names)
-    plan, prog = scene.plan, scene.program
+    plan = scene.plan
     columns = [np.atleast_1d(np.asarray(grid[n], dtype=float)) for n in names]
     values = np.array(list(itertools.product(*columns)), dtype=float).reshape(-1, len(names))
     runs = len(values)
@@ -221,18 +236,19 @@ def sweep(scene, grid: dict[str, Any], outputs: list[str] | None = None, *,
     times = output_times(t_end, plan.print_interval)
     key = ("sweep", tuple(outputs), tuple(times))
     runner = scene.frame_runners.get(key)
-    if runner is None:                         # compiled once per scene, outputs and schedule
+    if runner is None:  # compiled once per scene, outputs and schedule
         runner = scene.frame_runners[key] = _BatchRunner(scene, exprs, times)
     mesh = None
     if n_dev > 1:
         from jax.sharding import Mesh
+
         mesh = Mesh(np.array(devices), ("sweep",))
     finals = {o: [] for o in outputs}
     hist = {o: [] for o in outputs}
     diverged = []
     chunks = 0
     for lo in range(0, runs, size):
-        batch = values[lo:lo + size]
+        batch = values[lo : lo + size]
         pad = (-len(batch)) % n_dev
         padded = np.concatenate([batch, np.repeat(batch[-1:], pad, axis=0)]) if pad else batch
         out_final, out_hist, bad = runner.run(padded, names, mesh)
@@ -243,13 +259,21 @@ def sweep(scene, grid: dict[str, Any], outputs: list[str] | None = None, *,
         diverged.append(bad[:keep])
         chunks += 1
     return SweepResult(
-        names=names, values=values,
+        names=names,
+        values=values,
         outputs={o: np.concatenate(finals[o]) for o in outputs},
         history={o: np.concatenate(hist[o], axis=1) for o in outputs},
-        times=np.asarray(times), diverged=np.concatenate(diverged),
-        seconds=time.perf_counter() - started, chunks=chunks, devices=n_dev,
-        meta={"scene": str(scene.case.file or ""), "scene_text": scene.case.text,
-              "outputs": list(outputs)})
+        times=np.asarray(times),
+        diverged=np.concatenate(diverged),
+        seconds=time.perf_counter() - started,
+        chunks=chunks,
+        devices=n_dev,
+        meta={
+            "scene": str(scene.case.file or ""),
+            "scene_text": scene.case.text,
+            "outputs": list(outputs),
+        },
+    )
 
 
 class _BatchRunner:
@@ -277,8 +301,9 @@ class _BatchRunner:
             v = np.asarray(v)
             params[k] = np.broadcast_to(v, (b,) + v.shape).copy()
         for i, n in enumerate(names):
-            params[n] = np.broadcast_to(batch[:, i].reshape((b,) + (1,) * np.ndim(
-                self.scene.params[n])), params[n].shape).astype(params[n].dtype)
+            params[n] = np.broadcast_to(
+                batch[:, i].reshape((b,) + (1,) * np.ndim(self.scene.params[n])), params[n].shape
+            ).astype(params[n].dtype)
         return params
 
     def _init(self, params):
@@ -292,15 +317,20 @@ class _BatchRunner:
         if nl is not None:
             if self.nl_axis == 0:
                 nl = jax.tree_util.tree_map(
-                    lambda x: jnp.broadcast_to(x, (len(jax.tree_util.tree_leaves(params)[0]),)
-                                               + x.shape), nl)
+                    lambda x: jnp.broadcast_to(
+                        x, (len(jax.tree_util.tree_leaves(params)[0]),) + x.shape
+                    ),
+                    nl,
+                )
             states = states.replace(neighbours=nl)
         return states
 
     def _evaluate(self, params, states):
         def one(p, s):
-            return {o: jnp.asarray(self.scene.evaluate_global(e, s, p)) for o, e in
-                    self.exprs.items()}
+            return {
+                o: jnp.asarray(self.scene.evaluate_global(e, s, p)) for o, e in self.exprs.items()
+            }
+
         return jax.vmap(one, in_axes=(0, self.state_axes))(params, states)
 
     def run(self, batch, names, mesh):
@@ -318,21 +348,29 @@ class _BatchRunner:
             states, finite, overflow = frame_fn(params, states, t, t_end)
             needed = states.counters.get(population.NEEDED)
             if needed is not None and int(np.max(_gather(needed))) > self.plan.capacity:
-                raise CapacityError(population.slots_message(
-                    "a sweep", self.plan.capacity, int(np.max(_gather(needed)))))
+                raise CapacityError(
+                    population.slots_message(
+                        "a sweep", self.plan.capacity, int(np.max(_gather(needed)))
+                    )
+                )
             if bool(np.any(np.asarray(overflow))):
                 raise CapacityError(
                     "a neighbour list overflowed during the sweep; sweeps of moving particles "
-                    "cannot reallocate per run: raise domain.skin or run the values one by one")
+                    "cannot reallocate per run: raise domain.skin or run the values one by one"
+                )
             bad |= ~_gather(finite)
             values = evaluate(params, states)
             for o in self.exprs:
                 hist[o].append(_gather(values[o]))
             t = t_end
-        final = {o: hist[o][-1] if hist[o] else _gather(evaluate(params, states)[o])
-                 for o in self.exprs}
-        return final, {o: np.stack(v) if v else np.zeros((0, len(batch))) for o, v in
-                       hist.items()}, bad
+        final = {
+            o: hist[o][-1] if hist[o] else _gather(evaluate(params, states)[o]) for o in self.exprs
+        }
+        return (
+            final,
+            {o: np.stack(v) if v else np.zeros((0, len(batch))) for o, v in hist.items()},
+            bad,
+        )
 
     def _frame_fn(self):
         fr, plan, axes = self.frames, self.plan, self.state_axes
@@ -345,16 +383,26 @@ class _BatchRunner:
                 dts = fixed_steps(t0, t1, plan.dt)
                 n = len(dts)
                 if n not in cache:
+
                     def body(p, s, d, a, te):
                         return _strip(fr._frame_fixed(p, s, d, a, te))
-                    cache[n] = xla.jit(jax.vmap(body, in_axes=(0, axes, None, None, None),
-                                                out_axes=(axes, 0, 0)))
-                return cache[n](params, states, jnp.asarray(dts, self.prog.dtype),
-                                jnp.ones(n, bool), t1)
+
+                    cache[n] = xla.jit(
+                        jax.vmap(body, in_axes=(0, axes, None, None, None), out_axes=(axes, 0, 0))
+                    )
+                return cache[n](
+                    params, states, jnp.asarray(dts, self.prog.dtype), jnp.ones(n, bool), t1
+                )
+
             return run
 
-        vm = xla.jit(jax.vmap(lambda p, s, te: _strip(fr._frame_variable(p, s, te, jnp.zeros(1))),
-                              in_axes=(0, axes, None), out_axes=(axes, 0, 0)))
+        vm = xla.jit(
+            jax.vmap(
+                lambda p, s, te: _strip(fr._frame_variable(p, s, te, jnp.zeros(1))),
+                in_axes=(0, axes, None),
+                out_axes=(axes, 0, 0),
+            )
+        )
         return lambda params, states, t0, t1: vm(params, states, t1)
 
 
@@ -368,5 +416,6 @@ def _gather(x) -> np.ndarray:
     """A (possibly sharded, possibly multi-host) array on this host."""
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils
+
         return np.asarray(multihost_utils.process_allgather(x, tiled=True))
     return np.asarray(x)

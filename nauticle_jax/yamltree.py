@@ -61,7 +61,7 @@ class YMap(YNode):
 
 
 def kind_name(node: YNode | None) -> str:
-    """"a mapping", "a list", "a value" or "nothing" (for messages)."""
+    """ "a mapping", "a list", "a value" or "nothing" (for messages)."""
     return {YMap: "a mapping", YSeq: "a list", YScalar: "a value"}.get(type(node), "nothing")
 
 
@@ -78,8 +78,7 @@ def _convert(node: yaml.Node) -> YNode:
         items = []
         for key_node, value_node in node.value:
             if not isinstance(key_node, yaml.ScalarNode):
-                raise CaseError("a key must be a plain name",
-                                line=key_node.start_mark.line + 1)
+                raise CaseError("a key must be a plain name", line=key_node.start_mark.line + 1)
             items.append((key_node.value, _convert(value_node)))
         return YMap(line, col, items)
     raise CaseError(f"unsupported YAML node {type(node).__name__}", line=line)
@@ -104,13 +103,16 @@ def loads(text: str, source: str = "<string>") -> YNode:
         if "'\\t'" in problem or "\t" in problem:
             hint = "YAML does not allow tabs for indentation: indent with spaces"
         elif "expected <block end>" in problem or "not allowed here" in problem:
-            hint = ("check the indentation of this line and the lines above it: the keys of one "
-                    "mapping line up, and so do the '- ' items of one list (they cannot be mixed "
-                    "at the same level)")
+            hint = (
+                "check the indentation of this line and the lines above it: the keys of one "
+                "mapping line up, and so do the '- ' items of one list (they cannot be mixed "
+                "at the same level)"
+            )
         else:
             hint = err.context if err.context else None
-        raise CaseError(f"not valid YAML: {problem}{where}", file=source, line=line,
-                        hint=hint) from None
+        raise CaseError(
+            f"not valid YAML: {problem}{where}", file=source, line=line, hint=hint
+        ) from None
     except yaml.YAMLError as err:
         raise CaseError(f"not valid YAML: {err}", file=source) from None
     if node is None:

@@ -30,5 +30,8 @@ OUTPUT.mkdir(parents=True, exist_ok=True)
 def print_fit_progress(row: dict) -> None:
     """``progress=`` callback for ``nj.fit``: one line per iteration (loss, gradient norm, values)."""
     values = "  ".join(f"{k} = {v:.8g}" for k, v in row["params"].items())
-    print(f"  iter {row['iteration']:3d}  loss {row['loss']:.3e}  |grad| {row['grad_norm']:.2e}"
-          f"  {values}", flush=True)
+    print(
+        f"  iter {row['iteration']:3d}  loss {row['loss']:.3e}  |grad| {row['grad_norm']:.2e}"
+        f"  {values}",
+        flush=True,
+    )

@@ -36,20 +36,21 @@ import time
 import matplotlib
 
 matplotlib.use("Agg")
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import jax
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+from _setup import OUTPUT, QUICK, ROOT
 
-import nauticle_jax as nj  # noqa: E402
-
-from _setup import OUTPUT, QUICK, ROOT  # noqa: E402  (notebooks/_setup.py)
+import nauticle_jax as nj
 
 K_TRUE, K_START = 8.0, 6.5
-SCAN_POINTS = 21 if QUICK else 61              # K values in the loss scans
+SCAN_POINTS = 21 if QUICK else 61  # K values in the loss scans
 HORIZONS = (10.0, 30.0) if QUICK else (10.0, 30.0, 100.0)
-print(f"{'quick' if QUICK else 'full-size'} run: {SCAN_POINTS} K values per loss scan, "
-      f"horizons {HORIZONS}")
+print(
+    f"{'quick' if QUICK else 'full-size'} run: {SCAN_POINTS} K values per loss scan, "
+    f"horizons {HORIZONS}"
+)
 
 # %% [markdown]
 # ## The target
@@ -77,8 +78,10 @@ result = nj.fit(scene, {"K": K_START}, target, "R", optimizer="lbfgs", steps=25)
 fit_seconds = time.perf_counter() - started
 k_fit = result.values["K"]
 rel_err = k_fit / K_TRUE - 1
-print(f"K: start {K_START}, fitted {k_fit:.6f}, true {K_TRUE} (relative error {rel_err:+.2e}); "
-      f"{len(result.history) - 1} iterations, {fit_seconds:.1f} s; {result.message}")
+print(
+    f"K: start {K_START}, fitted {k_fit:.6f}, true {K_TRUE} (relative error {rel_err:+.2e}); "
+    f"{len(result.history) - 1} iterations, {fit_seconds:.1f} s; {result.message}"
+)
 print(f"loss {result.history[0]['loss']:.3e} -> {result.history[-1]['loss']:.3e}")
 result.save(OUTPUT / "fit_coupling")
 assert abs(rel_err) < 0.02, f"K not recovered within 2 %: {k_fit}"
@@ -102,6 +105,7 @@ assert abs(rel_err) < 0.02, f"K not recovered within 2 %: {k_fit}"
 # with 10 and 14 sign changes between K = 4 and 8), and no local optimiser can follow them.
 # Above K ~ 9 the same starts already at t = 10.
 
+
 # %%
 def loss_scan(steps, k_values, window=None):
     """Loss and dL/dK on a K grid for a target of ``steps`` steps (R recorded every step)."""
@@ -110,7 +114,7 @@ def loss_scan(steps, k_values, window=None):
 
     def loss(k):
         model = r({**scene.params, "K": k})["R"]
-        return jnp.mean((model - truth) ** 2) / jnp.mean(truth ** 2)
+        return jnp.mean((model - truth) ** 2) / jnp.mean(truth**2)
 
     value_and_grad = nj.jit(jax.vmap(jax.value_and_grad(loss)))
     values, grads = value_and_grad(jnp.asarray(k_values, scene.program.dtype))
@@ -123,9 +127,11 @@ for horizon in HORIZONS:
     t0 = time.perf_counter()
     scans[horizon] = loss_scan(int(round(horizon / scene.plan.dt)), k_grid)
     values, grads = scans[horizon]
-    print(f"t = {horizon:5g}: scan in {time.perf_counter() - t0:.1f} s; max |dL/dK| = "
-          f"{np.abs(grads).max():.2e}; sign changes of dL/dK on [4, 8): "
-          f"{int(np.sum(np.diff(np.sign(grads[k_grid < K_TRUE])) != 0))}")
+    print(
+        f"t = {horizon:5g}: scan in {time.perf_counter() - t0:.1f} s; max |dL/dK| = "
+        f"{np.abs(grads).max():.2e}; sign changes of dL/dK on [4, 8): "
+        f"{int(np.sum(np.diff(np.sign(grads[k_grid < K_TRUE])) != 0))}"
+    )
 
 fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8))
 for horizon, (values, grads) in scans.items():
@@ -168,12 +174,15 @@ target15 = nj.Target(target15.times, np.asarray(target15(scene.params)["R"]), "t
 runs = {}
 for label, window in (("exact gradient", None), ("window = 50 steps", 50)):
     t0 = time.perf_counter()
-    runs[label] = nj.fit(scene, {"K": K_START}, target15, "R", optimizer="adam", lr=0.02,
-                         steps=100, window=window)
+    runs[label] = nj.fit(
+        scene, {"K": K_START}, target15, "R", optimizer="adam", lr=0.02, steps=100, window=window
+    )
     r = runs[label]
-    print(f"Adam, t = 15, {label:18s}: K = {r.values['K']:.5f} (relative error "
-          f"{r.values['K'] / K_TRUE - 1:+.2e}), loss {r.history[0]['loss']:.3e} -> "
-          f"{r.history[-1]['loss']:.3e}, {time.perf_counter() - t0:.1f} s")
+    print(
+        f"Adam, t = 15, {label:18s}: K = {r.values['K']:.5f} (relative error "
+        f"{r.values['K'] / K_TRUE - 1:+.2e}), loss {r.history[0]['loss']:.3e} -> "
+        f"{r.history[-1]['loss']:.3e}, {time.perf_counter() - t0:.1f} s"
+    )
 
 k_near = np.linspace(6.0, 8.6, 14 if QUICK else 27)
 exact15 = loss_scan(150, k_near)
@@ -189,8 +198,7 @@ a.set_ylabel("dL/dK")
 a.set_title("t = 15: gradient sign")
 a.legend(fontsize=8)
 for label, r in runs.items():
-    b.plot([h["iteration"] for h in r.history], [h["params"]["K"] for h in r.history],
-           label=label)
+    b.plot([h["iteration"] for h in r.history], [h["params"]["K"] for h in r.history], label=label)
 b.axhline(K_TRUE, color="0.5", lw=0.8, ls=":")
 b.set_xlabel("Adam iteration")
 b.set_ylabel("K")
@@ -201,8 +209,10 @@ fig.savefig(OUTPUT / "fit_coupling_window.png", dpi=120)
 plt.close(fig)
 print(f"figure: {OUTPUT / 'fit_coupling_window.png'}")
 wrong_sign = int(np.sum(exact15[1][k_near < K_TRUE - 1e-9] > 0))
-print(f"grid points in [6, 8) where dL/dK > 0 (wrong direction): exact {wrong_sign}, "
-      f"windowed {int(np.sum(windowed15[1][k_near < K_TRUE - 1e-9] > 0))}")
+print(
+    f"grid points in [6, 8) where dL/dK > 0 (wrong direction): exact {wrong_sign}, "
+    f"windowed {int(np.sum(windowed15[1][k_near < K_TRUE - 1e-9] > 0))}"
+)
 k_windowed = runs["window = 50 steps"].values["K"]
 assert abs(k_windowed / K_TRUE - 1) < 0.02, f"windowed fit missed K = 8: {k_windowed}"
 

@@ -38,22 +38,23 @@ import time
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from _setup import OUTPUT, QUICK, ROOT, print_fit_progress
 
-import nauticle_jax as nj  # noqa: E402
+import nauticle_jax as nj
 
-from _setup import OUTPUT, QUICK, ROOT, print_fit_progress  # noqa: E402  (notebooks/_setup.py)
-
-ENERGY = "fsum(mass*transpose(v)*v)/2/E0"     # E/E0, the observable (and the target)
+ENERGY = "fsum(mass*transpose(v)*v)/2/E0"  # E/E0, the observable (and the target)
 DT = 5e-4
 NU_TRUE, NU_START = 0.005, 0.01
 if QUICK:
     RESOLUTION, STEPS, EVERY = 20, 40, 8
 else:
     RESOLUTION, STEPS, EVERY = 50, 200, 10
-print(f"{'quick' if QUICK else 'full-size'} run: L/dx = {RESOLUTION}, {STEPS} steps of "
-      f"dt = {DT:g} (t = {STEPS * DT:g}), E/E0 every {EVERY} steps")
+print(
+    f"{'quick' if QUICK else 'full-size'} run: L/dx = {RESOLUTION}, {STEPS} steps of "
+    f"dt = {DT:g} (t = {STEPS * DT:g}), E/E0 every {EVERY} steps"
+)
 
 # %% [markdown]
 # ## The synthetic target
@@ -63,15 +64,16 @@ print(f"{'quick' if QUICK else 'full-size'} run: L/dx = {RESOLUTION}, {STEPS} st
 
 # %%
 started = time.perf_counter()
-scene = nj.load(ROOT / "cases" / "taylor_green_coarse.yaml",
-                overrides={"dx": f"L/{RESOLUTION}"})
+scene = nj.load(ROOT / "cases" / "taylor_green_coarse.yaml", overrides={"dx": f"L/{RESOLUTION}"})
 assert float(scene.params["nu"]) == NU_TRUE
 roll = nj.Rollout(scene, steps=STEPS, observables={"E": ENERGY}, every=EVERY, dt=DT)
 target = nj.Target(roll.times, np.asarray(roll(scene.params)["E"]), source="nu = 0.005 rollout")
-print(f"{scene.plan.n} particles; target: {len(target.times)} samples, E/E0 from "
-      f"{target.values[0]:.5f} to {target.values[-1]:.5f} "
-      f"(exp(-16 pi^2 nu t) at the end: {np.exp(-16 * np.pi**2 * NU_TRUE * target.times[-1]):.5f}); "
-      f"{time.perf_counter() - started:.1f} s")
+print(
+    f"{scene.plan.n} particles; target: {len(target.times)} samples, E/E0 from "
+    f"{target.values[0]:.5f} to {target.values[-1]:.5f} "
+    f"(exp(-16 pi^2 nu t) at the end: {np.exp(-16 * np.pi**2 * NU_TRUE * target.times[-1]):.5f}); "
+    f"{time.perf_counter() - started:.1f} s"
+)
 
 # %% [markdown]
 # ## The fit
@@ -86,14 +88,25 @@ print(f"{scene.plan.n} particles; target: {len(target.times)} samples, E/E0 from
 
 # %%
 started = time.perf_counter()
-result = nj.fit(scene, {"nu": NU_START}, target, ENERGY, dt=DT, optimizer="lbfgs", steps=25,
-                checkpoint="step", progress=print_fit_progress)
+result = nj.fit(
+    scene,
+    {"nu": NU_START},
+    target,
+    ENERGY,
+    dt=DT,
+    optimizer="lbfgs",
+    steps=25,
+    checkpoint="step",
+    progress=print_fit_progress,
+)
 fit_seconds = time.perf_counter() - started
 nu_fit = result.values["nu"]
 rel_err = nu_fit / NU_TRUE - 1
-print(f"recovered nu = {nu_fit:.8f} (true {NU_TRUE}, start {NU_START}): relative error "
-      f"{rel_err:+.2e}; {len(result.history) - 1} iterations in {fit_seconds:.1f} s "
-      f"({result.message})")
+print(
+    f"recovered nu = {nu_fit:.8f} (true {NU_TRUE}, start {NU_START}): relative error "
+    f"{rel_err:+.2e}; {len(result.history) - 1} iterations in {fit_seconds:.1f} s "
+    f"({result.message})"
+)
 paths = result.save(OUTPUT / "fit_viscosity")
 print("wrote", ", ".join(str(p) for p in paths.values()))
 
@@ -111,8 +124,13 @@ a.set_title(f"Taylor-Green, L/dx = {RESOLUTION}, dt = {DT:g}")
 a.legend(fontsize=8)
 its = [h["iteration"] for h in result.history]
 b.semilogy(its, [h["loss"] for h in result.history], "o-", ms=3, label="loss")
-b.semilogy(its, [abs(h["params"]["nu"] / NU_TRUE - 1) for h in result.history], "s--", ms=3,
-           label="|nu/0.005 - 1|")
+b.semilogy(
+    its,
+    [abs(h["params"]["nu"] / NU_TRUE - 1) for h in result.history],
+    "s--",
+    ms=3,
+    label="|nu/0.005 - 1|",
+)
 b.set_xlabel("L-BFGS iteration")
 b.set_title("loss history")
 b.legend(fontsize=8)

@@ -40,24 +40,25 @@ import time
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from _setup import OUTPUT, QUICK, ROOT, print_fit_progress
 
-import nauticle_jax as nj  # noqa: E402
-
-from _setup import OUTPUT, QUICK, ROOT, print_fit_progress  # noqa: E402  (notebooks/_setup.py)
+import nauticle_jax as nj
 
 ENERGY = "fsum(mass*transpose(v)*v)/2/E0"
 DT = 5e-4
 NU_TRUE, NU_START = 0.005, 0.01
 NOISE, SEED = 1e-4, 2024
-GTOL = 1e-8                                    # see "Stopping a fit to noisy data" below
+GTOL = 1e-8  # see "Stopping a fit to noisy data" below
 if QUICK:
     RESOLUTION, STEPS, EVERY = 20, 60, 3
 else:
     RESOLUTION, STEPS, EVERY = 50, 200, 10
-print(f"{'quick' if QUICK else 'full-size'} run: L/dx = {RESOLUTION}, {STEPS} steps of "
-      f"dt = {DT:g}, a sample every {EVERY} steps, noise sigma = {NOISE:g}")
+print(
+    f"{'quick' if QUICK else 'full-size'} run: L/dx = {RESOLUTION}, {STEPS} steps of "
+    f"dt = {DT:g}, a sample every {EVERY} steps, noise sigma = {NOISE:g}"
+)
 
 # %% [markdown]
 # ## Writing the "measured" series
@@ -68,8 +69,7 @@ print(f"{'quick' if QUICK else 'full-size'} run: L/dx = {RESOLUTION}, {STEPS} st
 
 # %%
 started = time.perf_counter()
-scene = nj.load(ROOT / "cases" / "taylor_green_coarse.yaml",
-                overrides={"dx": f"L/{RESOLUTION}"})
+scene = nj.load(ROOT / "cases" / "taylor_green_coarse.yaml", overrides={"dx": f"L/{RESOLUTION}"})
 roll = nj.Rollout(scene, steps=STEPS, observables={"E": ENERGY}, every=EVERY, dt=DT)
 clean = np.asarray(roll(scene.params)["E"])
 e_zero = float(roll.observe(scene.params, roll.initial_state(scene.params))["E"])
@@ -78,10 +78,18 @@ clean = np.concatenate([[e_zero], clean])
 rng = np.random.default_rng(SEED)
 measured = clean + rng.normal(0.0, NOISE, size=clean.shape)
 csv = OUTPUT / "energy.csv"
-np.savetxt(csv, np.column_stack([times, measured]), delimiter=",", header="time,energy",
-           comments="", fmt="%.10g")
-print(f"{scene.plan.n} particles; wrote {csv} ({len(times)} rows) in "
-      f"{time.perf_counter() - started:.1f} s")
+np.savetxt(
+    csv,
+    np.column_stack([times, measured]),
+    delimiter=",",
+    header="time,energy",
+    comments="",
+    fmt="%.10g",
+)
+print(
+    f"{scene.plan.n} particles; wrote {csv} ({len(times)} rows) in "
+    f"{time.perf_counter() - started:.1f} s"
+)
 print("\n".join(csv.read_text().splitlines()[:4]), "\n...")
 
 # %% [markdown]
@@ -111,19 +119,33 @@ target = nj.read_target(csv, column="energy")
 assert np.allclose(target.times, times) and np.allclose(target.values, measured)
 sensitivity = -16 * np.pi**2 * target.times * target.values
 sigma_nu = NOISE / np.sqrt(np.sum(sensitivity**2))
-print(f"target from {target.source}: {len(target.times)} points; expected scatter of the "
-      f"fitted nu from the noise: {sigma_nu:.2e} ({sigma_nu / NU_TRUE:.2%} of nu)")
+print(
+    f"target from {target.source}: {len(target.times)} points; expected scatter of the "
+    f"fitted nu from the noise: {sigma_nu:.2e} ({sigma_nu / NU_TRUE:.2%} of nu)"
+)
 
 
 started = time.perf_counter()
-result = nj.fit(scene, {"nu": NU_START}, target, ENERGY, dt=DT, optimizer="lbfgs", steps=25,
-                checkpoint="step", gtol=GTOL, progress=print_fit_progress)
+result = nj.fit(
+    scene,
+    {"nu": NU_START},
+    target,
+    ENERGY,
+    dt=DT,
+    optimizer="lbfgs",
+    steps=25,
+    checkpoint="step",
+    gtol=GTOL,
+    progress=print_fit_progress,
+)
 fit_seconds = time.perf_counter() - started
 nu_fit = result.values["nu"]
 rel_err = nu_fit / NU_TRUE - 1
-print(f"recovered nu = {nu_fit:.8f} (true {NU_TRUE}): relative error {rel_err:+.2e} "
-      f"({abs(nu_fit - NU_TRUE) / sigma_nu:.1f} expected standard deviations); "
-      f"{len(result.history) - 1} iterations in {fit_seconds:.1f} s ({result.message})")
+print(
+    f"recovered nu = {nu_fit:.8f} (true {NU_TRUE}): relative error {rel_err:+.2e} "
+    f"({abs(nu_fit - NU_TRUE) / sigma_nu:.1f} expected standard deviations); "
+    f"{len(result.history) - 1} iterations in {fit_seconds:.1f} s ({result.message})"
+)
 paths = result.save(OUTPUT / "fit_viscosity_csv")
 print("wrote", ", ".join(str(p) for p in paths.values()))
 

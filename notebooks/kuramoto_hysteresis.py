@@ -43,12 +43,11 @@ import time
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from _setup import OUTPUT, QUICK, ROOT
 
-import nauticle_jax as nj  # noqa: E402
-
-from _setup import OUTPUT, QUICK, ROOT  # noqa: E402  (notebooks/_setup.py)
+import nauticle_jax as nj
 
 # %% [markdown]
 # ## Sizes
@@ -66,15 +65,22 @@ SCENES = {0.46: "cases/kuramoto_q046.yaml", 0.14: "cases/kuramoto_q014.yaml"}
 if QUICK:
     N_SIDE, T_END, T_WINDOW = 10, 150.0, 50.0
     K_VALUES = np.arange(0.0, 24.0 + 1e-9, 2.0)
-    OVERRIDES = {"n": N_SIDE, "dx": 1.0 / N_SIDE, "simulated_time": T_END,
-                 "print_interval": 10, "t_avg": T_END - T_WINDOW + 0.05}
+    OVERRIDES = {
+        "n": N_SIDE,
+        "dx": 1.0 / N_SIDE,
+        "simulated_time": T_END,
+        "print_interval": 10,
+        "t_avg": T_END - T_WINDOW + 0.05,
+    }
 else:
     N_SIDE, T_END, T_WINDOW = 20, 500.0, 200.0
     K_VALUES = np.arange(0.0, 24.0 + 1e-9, 1.0)
-    OVERRIDES = {}                           # the scenes as written (t_avg = 300.05)
-N_OSC = N_SIDE ** 2
-print(f"{'quick' if QUICK else 'full-size'} run: N = {N_OSC}, t = {T_END:g}, "
-      f"R-bar over the last {T_WINDOW:g}, {len(K_VALUES)} K values x 2 ICs per q")
+    OVERRIDES = {}  # the scenes as written (t_avg = 300.05)
+N_OSC = N_SIDE**2
+print(
+    f"{'quick' if QUICK else 'full-size'} run: N = {N_OSC}, t = {T_END:g}, "
+    f"R-bar over the last {T_WINDOW:g}, {len(K_VALUES)} K values x 2 ICs per q"
+)
 
 # %% [markdown]
 # ## The sweeps
@@ -137,14 +143,17 @@ AGREE_TOL = 0.1
 def curves(res):
     """K grid, R-bar[ic] and locked[ic] (ic = 1, 2), each ordered by K."""
     in_window = res.times > T_END - T_WINDOW
-    samples = res.history["R"][in_window]                     # (frames, runs)
+    samples = res.history["R"][in_window]  # (frames, runs)
     spread = np.abs(samples - res.outputs["Rbar"][None, :]).max(axis=0)
     out = {}
     for ic in (1, 2):
         sel = res.column("ic") == ic
         order = np.argsort(res.column("K")[sel])
-        out[ic] = (res.column("K")[sel][order], res.outputs["Rbar"][sel][order],
-                   spread[sel][order] < LOCK_TOL)
+        out[ic] = (
+            res.column("K")[sel][order],
+            res.outputs["Rbar"][sel][order],
+            spread[sel][order] < LOCK_TOL,
+        )
     return out
 
 
@@ -179,7 +188,7 @@ def dip(k, rbar, kc1, kc2):
     ks, rs = k[sel], rbar[sel]
     best = (np.nan, np.nan, np.nan, 0.0)
     for i in range(len(rs) - 1):
-        j = i + 1 + int(np.argmin(rs[i + 1:]))
+        j = i + 1 + int(np.argmin(rs[i + 1 :]))
         if rs[i] - rs[j] > best[3]:
             best = (ks[i], rs[i], ks[j], rs[i] - rs[j])
     return best
@@ -198,13 +207,25 @@ for q, res in results.items():
     kc1 = k_c1(k, r1)
     kc2, bracket2 = locked_from(k, lock1)
     kc3, bracket3 = locked_from(k, lock2)
-    window = k[lock2 & ~lock1]                                 # IC 2 locked, IC 1 not
+    window = k[lock2 & ~lock1]  # IC 2 locked, IC 1 not
     d = ic_difference(k, r1, r2)
-    analysis[q] = dict(k=k, r1=r1, r2=r2, lock1=lock1, lock2=lock2, kc1=kc1, kc2=kc2,
-                       kc3=kc3, bracket2=bracket2, bracket3=bracket3, window=window,
-                       dip=dip(k, r1, kc1, kc2), d_max=float(np.abs(d).max()),
-                       k_d_max=float(k[np.argmax(np.abs(d))]),
-                       pointwise=float(np.abs(r2 - r1).max()))
+    analysis[q] = dict(
+        k=k,
+        r1=r1,
+        r2=r2,
+        lock1=lock1,
+        lock2=lock2,
+        kc1=kc1,
+        kc2=kc2,
+        kc3=kc3,
+        bracket2=bracket2,
+        bracket3=bracket3,
+        window=window,
+        dip=dip(k, r1, kc1, kc2),
+        d_max=float(np.abs(d).max()),
+        k_d_max=float(k[np.argmax(np.abs(d))]),
+        pointwise=float(np.abs(r2 - r1).max()),
+    )
 
 # %% [markdown]
 # ## Both q on the large-q hysteresis window
@@ -232,8 +253,11 @@ for q, path in SCENES.items():
         a["window_diff"], a["window_each"] = np.nan, np.array([])
         continue
     if QUICK:
-        res = nj.sweep(nj.load(ROOT / path, overrides=OVERRIDES), {"K": k_win, "ic": [1, 2]},
-                       outputs=["Rbar", "R"])
+        res = nj.sweep(
+            nj.load(ROOT / path, overrides=OVERRIDES),
+            {"K": k_win, "ic": [1, 2]},
+            outputs=["Rbar", "R"],
+        )
         assert not res.diverged.any(), f"q = {q}: a window run diverged"
         c = curves(res)
         each = c[2][1] - c[1][1]
@@ -241,8 +265,10 @@ for q, path in SCENES.items():
         sel = np.isin(a["k"], k_win)
         each = (a["r2"] - a["r1"])[sel]
     a["window_diff"], a["window_each"] = float(each.mean()), each
-    print(f"q = {q}: R-bar(IC 2) - R-bar(IC 1) at K = {', '.join(f'{k:g}' for k in k_win)}: "
-          f"{' '.join(f'{d:+.3f}' for d in each)}, mean {a['window_diff']:+.3f}")
+    print(
+        f"q = {q}: R-bar(IC 2) - R-bar(IC 1) at K = {', '.join(f'{k:g}' for k in k_win)}: "
+        f"{' '.join(f'{d:+.3f}' for d in each)}, mean {a['window_diff']:+.3f}"
+    )
 
 # %% [markdown]
 # ## Table of the critical couplings
@@ -263,20 +289,29 @@ def fmt(value, bracket=None):
 
 rows = [("q", "K_C1", "K_C2", "K_C3", "hysteresis window", "dip", "max|D|", "max|dR|")]
 for q, a in analysis.items():
-    win = (f"K = {a['window'].min():g}..{a['window'].max():g}" if len(a["window"])
-           else "none")
-    rows.append((f"{q:.2f}", fmt(a["kc1"]), fmt(a["kc2"], a["bracket2"]),
-                 fmt(a["kc3"], a["bracket3"]), win,
-                 f"{a['dip'][3]:.3f}" if np.isfinite(a["kc2"]) else "-",
-                 f"{a['d_max']:.3f}", f"{a['pointwise']:.3f}"))
+    win = f"K = {a['window'].min():g}..{a['window'].max():g}" if len(a["window"]) else "none"
+    rows.append(
+        (
+            f"{q:.2f}",
+            fmt(a["kc1"]),
+            fmt(a["kc2"], a["bracket2"]),
+            fmt(a["kc3"], a["bracket3"]),
+            win,
+            f"{a['dip'][3]:.3f}" if np.isfinite(a["kc2"]) else "-",
+            f"{a['d_max']:.3f}",
+            f"{a['pointwise']:.3f}",
+        )
+    )
 widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
 for j, r in enumerate(rows):
     print("  ".join(s.ljust(w) for s, w in zip(r, widths)))
     if j == 0:
         print("  ".join("-" * w for w in widths))
-print(f"(K grid step {step:g}: K_C2, K_C3 are +-{step / 2:g}; R_INC = {R_INC:.3f}; "
-      f"dip = largest decrease of IC 1 on (K_C1, K_C2); D = IC 2 - IC 1 averaged over "
-      f"+-{K_HALF:g} in K; dR = IC 2 - IC 1 pointwise)")
+print(
+    f"(K grid step {step:g}: K_C2, K_C3 are +-{step / 2:g}; R_INC = {R_INC:.3f}; "
+    f"dip = largest decrease of IC 1 on (K_C1, K_C2); D = IC 2 - IC 1 averaged over "
+    f"+-{K_HALF:g} in K; dR = IC 2 - IC 1 pointwise)"
+)
 
 for q, a in analysis.items():
     print(f"\nq = {q}:  K    R-bar IC 1  R-bar IC 2  (L: locked)")
@@ -292,12 +327,22 @@ for ax, (q, a) in zip(axes, analysis.items()):
     ax.plot(a["k"], a["r1"], "o-", ms=4, label="IC 1 (diffused)")
     ax.plot(a["k"], a["r2"], "^--", ms=4, mfc="none", label="IC 2 (synchronised)")
     ax.axhline(R_INC, color="0.6", lw=0.8, ls=":")
-    for name, value, colour in (("$K_{C1}$", a["kc1"], "C2"), ("$K_{C2}$", a["kc2"], "C3"),
-                                ("$K_{C3}$", a["kc3"], "C4")):
+    for name, value, colour in (
+        ("$K_{C1}$", a["kc1"], "C2"),
+        ("$K_{C2}$", a["kc2"], "C3"),
+        ("$K_{C3}$", a["kc3"], "C4"),
+    ):
         if np.isfinite(value):
             ax.axvline(value, color=colour, lw=0.9, ls="-.")
-            ax.text(value, 1.02, name, color=colour, ha="center", va="bottom",
-                    transform=ax.get_xaxis_transform())
+            ax.text(
+                value,
+                1.02,
+                name,
+                color=colour,
+                ha="center",
+                va="bottom",
+                transform=ax.get_xaxis_transform(),
+            )
     ax.set_title(f"q = {q}  ({'quick, ' if QUICK else ''}N = {N_OSC})", pad=16)
     ax.set_xlabel("K")
     ax.set_xlim(K_VALUES[0], K_VALUES[-1])
@@ -335,27 +380,50 @@ def check(ok, text):
 
 
 print("checks:")
-check(np.isfinite(big["kc2"]) and np.isfinite(big["kc3"]),
-      f"q = 0.46: both initial conditions reach the locked branch on the grid "
-      f"(K_C2 = {big['kc2']:g}, K_C3 = {big['kc3']:g})")
-check(big["kc3"] < big["kc2"], f"q = 0.46: hysteresis, K_C3 = {big['kc3']:g} < K_C2 = "
-      f"{big['kc2']:g}")
-check(big["d_max"] > AGREE_TOL, f"q = 0.46: IC 2 above IC 1 in the window, max |D| = "
-      f"{big['d_max']:.3f} > {AGREE_TOL}")
+check(
+    np.isfinite(big["kc2"]) and np.isfinite(big["kc3"]),
+    f"q = 0.46: both initial conditions reach the locked branch on the grid "
+    f"(K_C2 = {big['kc2']:g}, K_C3 = {big['kc3']:g})",
+)
+check(
+    big["kc3"] < big["kc2"], f"q = 0.46: hysteresis, K_C3 = {big['kc3']:g} < K_C2 = {big['kc2']:g}"
+)
+check(
+    big["d_max"] > AGREE_TOL,
+    f"q = 0.46: IC 2 above IC 1 in the window, max |D| = {big['d_max']:.3f} > {AGREE_TOL}",
+)
 check(big["kc1"] < big["kc3"], f"q = 0.46: K_C1 = {big['kc1']:.2f} < K_C3 = {big['kc3']:g}")
 kmax, rmax, kmin, drop = big["dip"]
-check(drop > DIP_MIN, f"q = 0.46: IC 1 dips before K_C2: R-bar {rmax:.3f} at K = {kmax:g} "
-      f"falls to {rmax - drop:.3f} at K = {kmin:g} (drop {drop:.3f} > {DIP_MIN})")
-check(len(small["window"]) == 0, "q = 0.14: no K where IC 2 is locked and IC 1 is not "
-      f"(K_C2 = {fmt(small['kc2'])}, K_C3 = {fmt(small['kc3'])})")
-check(big["window_diff"] > HYST_MIN, f"q = 0.46: on its hysteresis window IC 2 - IC 1 = "
-      f"{big['window_diff']:.3f} on average > {HYST_MIN}")
-check(abs(small["window_diff"]) < WINDOW_TOL, f"q = 0.14: on the q = 0.46 window IC 1 and "
-      f"IC 2 agree, mean difference {small['window_diff']:.3f}, |.| < {WINDOW_TOL}")
+check(
+    drop > DIP_MIN,
+    f"q = 0.46: IC 1 dips before K_C2: R-bar {rmax:.3f} at K = {kmax:g} "
+    f"falls to {rmax - drop:.3f} at K = {kmin:g} (drop {drop:.3f} > {DIP_MIN})",
+)
+check(
+    len(small["window"]) == 0,
+    "q = 0.14: no K where IC 2 is locked and IC 1 is not "
+    f"(K_C2 = {fmt(small['kc2'])}, K_C3 = {fmt(small['kc3'])})",
+)
+check(
+    big["window_diff"] > HYST_MIN,
+    f"q = 0.46: on its hysteresis window IC 2 - IC 1 = "
+    f"{big['window_diff']:.3f} on average > {HYST_MIN}",
+)
+check(
+    abs(small["window_diff"]) < WINDOW_TOL,
+    f"q = 0.14: on the q = 0.46 window IC 1 and "
+    f"IC 2 agree, mean difference {small['window_diff']:.3f}, |.| < {WINDOW_TOL}",
+)
 if not QUICK:
-    check(small["d_max"] < AGREE_TOL, f"q = 0.14: IC 1 and IC 2 agree, max |D| = "
-          f"{small['d_max']:.3f} (at K = {small['k_d_max']:g}) < {AGREE_TOL}")
-    check(np.isfinite(small["kc1"]), f"q = 0.14: synchronisation starts on the grid "
-          f"(K_C1 = {small['kc1']:.2f}; q = 0.46: {big['kc1']:.2f})")
+    check(
+        small["d_max"] < AGREE_TOL,
+        f"q = 0.14: IC 1 and IC 2 agree, max |D| = "
+        f"{small['d_max']:.3f} (at K = {small['k_d_max']:g}) < {AGREE_TOL}",
+    )
+    check(
+        np.isfinite(small["kc1"]),
+        f"q = 0.14: synchronisation starts on the grid "
+        f"(K_C1 = {small['kc1']:.2f}; q = 0.46: {big['kc1']:.2f})",
+    )
 assert not failures, "qualitative results of figure 6.1 not reproduced: " + "; ".join(failures)
 print("all checks passed")

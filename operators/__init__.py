@@ -29,15 +29,17 @@ def build_registry() -> Registry:
     reg.constant("BINARY", 1.0, "output_format code 1")
     for k in KERNELS:
         reg.constant(k.name, float(k.id), f"kernel selector {k.id}: {k.family}, {k.dim}-D")
-    reg.unsupported.update({
-        "div": "'div' and 'grad' are reserved but were never implemented in the original; "
-               "use the SPH operators sph_D00 ... sph_D or sph_G00 ... sph_G",
-        "grad": "'div' and 'grad' are reserved but were never implemented in the original; "
-                "use the SPH operators sph_G00 ... sph_G or sph_D00 ... sph_D",
-        "hysteron": "the Preisach relay 'hysteron' (which writes into its argument) is not "
-                    "provided",
-        "int1": "int1 was removed from the original; write euler(x, xdot, dt) instead",
-    })
+    reg.unsupported.update(
+        {
+            "div": "'div' and 'grad' are reserved but were never implemented in the original; "
+            "use the SPH operators sph_D00 ... sph_D or sph_G00 ... sph_G",
+            "grad": "'div' and 'grad' are reserved but were never implemented in the original; "
+            "use the SPH operators sph_G00 ... sph_G or sph_D00 ... sph_D",
+            "hysteron": "the Preisach relay 'hysteron' (which writes into its argument) is not "
+            "provided",
+            "int1": "int1 was removed from the original; write euler(x, xdot, dt) instead",
+        }
+    )
     return reg
 
 

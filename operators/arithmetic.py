@@ -24,8 +24,10 @@ EPS = 1e-6  # the original adds this before floor/trunc so that 2.9999999 floors
 def same_shape(what: str, a, b) -> None:
     """Raise an ArgumentProblem unless ``a`` and ``b`` have the same tensor shape."""
     if a.shape != b.shape:
-        raise ArgumentProblem(f"cannot {what} {describe_shape(a.shape)} and "
-                              f"{describe_shape(b.shape)}: the shapes must match")
+        raise ArgumentProblem(
+            f"cannot {what} {describe_shape(a.shape)} and "
+            f"{describe_shape(b.shape)}: the shapes must match"
+        )
 
 
 def add(a, b):
@@ -46,39 +48,55 @@ def mul(a, b):
         return a * b
     ma, mb = as_matrix(a), as_matrix(b)
     if ma.shape[1] != mb.shape[0]:
-        hint = " (for a dot product of two vectors write transpose(a)*b)" \
-            if a.ndim == 1 and b.ndim == 1 else " (use ':' for a term-by-term product)"
-        raise ArgumentProblem(f"cannot multiply {describe_shape(a.shape)} by "
-                              f"{describe_shape(b.shape)}: the inner dimensions differ{hint}")
+        hint = (
+            " (for a dot product of two vectors write transpose(a)*b)"
+            if a.ndim == 1 and b.ndim == 1
+            else " (use ':' for a term-by-term product)"
+        )
+        raise ArgumentProblem(
+            f"cannot multiply {describe_shape(a.shape)} by "
+            f"{describe_shape(b.shape)}: the inner dimensions differ{hint}"
+        )
     return from_matrix(ma @ mb)
 
 
 def div(a, b):
     """a / b where b is a scalar."""
     if b.ndim != 0:
-        raise ArgumentProblem(f"can only divide by a scalar, not by {describe_shape(b.shape)}"
-                              " (use '%' for a term-by-term division)", arg=1)
+        raise ArgumentProblem(
+            f"can only divide by a scalar, not by {describe_shape(b.shape)}"
+            " (use '%' for a term-by-term division)",
+            arg=1,
+        )
     return a / b
 
 
 def power(a, b):
     """Scalar ``pow``, or an integer power (>= 0, known before the run) of a square matrix."""
     if b.ndim != 0:
-        raise ArgumentProblem(f"the exponent must be a scalar, not {describe_shape(b.shape)}",
-                              arg=1)
+        raise ArgumentProblem(
+            f"the exponent must be a scalar, not {describe_shape(b.shape)}", arg=1
+        )
     if a.ndim == 0:
         return jnp.power(a, b)
     if a.ndim != 2 or a.shape[0] != a.shape[1]:
-        raise ArgumentProblem(f"'^' needs a scalar or a square matrix, not {describe_shape(a.shape)}"
-                              " (use ':' for term-by-term products)", arg=0)
+        raise ArgumentProblem(
+            f"'^' needs a scalar or a square matrix, not {describe_shape(a.shape)}"
+            " (use ':' for term-by-term products)",
+            arg=0,
+        )
     try:
         k = float(b)
     except jax.errors.ConcretizationTypeError:
-        raise ArgumentProblem("a matrix power needs an exponent known before the run", arg=1) \
-            from None
+        raise ArgumentProblem(
+            "a matrix power needs an exponent known before the run", arg=1
+        ) from None
     if not math.isfinite(k) or k != int(k) or k < 0:
-        raise ArgumentProblem(f"a matrix power needs a non-negative integer exponent, not {k:g} "
-                              "(use inverse() for negative powers)", arg=1)
+        raise ArgumentProblem(
+            f"a matrix power needs a non-negative integer exponent, not {k:g} "
+            "(use inverse() for negative powers)",
+            arg=1,
+        )
     out = jnp.eye(a.shape[0], dtype=a.dtype)
     base, k = a, int(k)
     while k:  # exponentiation by squaring: about log2(k) products
@@ -109,6 +127,7 @@ def _same2(name, fn):
     def impl(a, b):
         same_shape(f"apply {name} to", a, b)
         return fn(a, b)
+
     impl.__doc__ = fn.__doc__
     return impl
 
@@ -165,22 +184,34 @@ ELEMENTWISE_2 = {
 
 def register(reg: Registry) -> None:
     """Add the infix operators and element-wise maths to ``reg``."""
-    ops = {"+": (add, "sum (equal shapes)"), "-": (sub, "difference (equal shapes)"),
-           "*": (mul, "matrix product; scaling if one side is a scalar"),
-           "/": (div, "division by a scalar"),
-           "^": (power, "power: scalar pow, or integer power of a square matrix"),
-           ":": (hadamard, "term-by-term product (equal shapes)"),
-           "%": (hdiv, "term-by-term division (equal shapes)")}
+    ops = {
+        "+": (add, "sum (equal shapes)"),
+        "-": (sub, "difference (equal shapes)"),
+        "*": (mul, "matrix product; scaling if one side is a scalar"),
+        "/": (div, "division by a scalar"),
+        "^": (power, "power: scalar pow, or integer power of a square matrix"),
+        ":": (hadamard, "term-by-term product (equal shapes)"),
+        "%": (hdiv, "term-by-term division (equal shapes)"),
+    }
     for sym, (fn, doc) in ops.items():
         reg.register(FunctionSpec(sym, (2,), fn, doc, "operator", f"a {sym} b"))
     reg.register(FunctionSpec("neg", (1,), neg, "negation", "operator", "-a"))
     for name, (fn, doc) in ELEMENTWISE_1.items():
-        reg.register(FunctionSpec(name, (1,), fn, f"element-wise {doc}", "arithmetic",
-                                  f"{name}(x)"))
+        reg.register(
+            FunctionSpec(name, (1,), fn, f"element-wise {doc}", "arithmetic", f"{name}(x)")
+        )
     for name, (fn, doc, sig) in ELEMENTWISE_2.items():
         reg.register(FunctionSpec(name, (2,), _same2(name, fn), doc, "arithmetic", sig))
-    reg.register(FunctionSpec("mod", (2,), mod, "a - floor(a/b)*b element-wise", "arithmetic",
-                              "mod(a, b)"))
-    reg.register(FunctionSpec("limit", (3,), limit,
-                              "the first element of x clamped to [lo, hi], as a scalar",
-                              "arithmetic", "limit(x, lo, hi)"))
+    reg.register(
+        FunctionSpec("mod", (2,), mod, "a - floor(a/b)*b element-wise", "arithmetic", "mod(a, b)")
+    )
+    reg.register(
+        FunctionSpec(
+            "limit",
+            (3,),
+            limit,
+            "the first element of x clamped to [lo, hi], as a scalar",
+            "arithmetic",
+            "limit(x, lo, hi)",
+        )
+    )

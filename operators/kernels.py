@@ -38,8 +38,9 @@ from __future__ import annotations
 
 import math
 import operator
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import jax.numpy as jnp
 
@@ -81,20 +82,48 @@ _GAUSS_NORM = (
 _PI = math.pi
 # The single kernel table, in id order (family index = position).
 _FAMILIES: tuple[_Family, ...] = (
-    _Family("tophat", "Wp011", 1.0, (1 / 2, 1 / _PI, 3 / (4 * _PI)),
-            lambda q: jnp.ones_like(q), lambda q: jnp.zeros_like(q)),
-    _Family("linear", "Wp111", 1.0, (1.0, 3 / _PI, 3 / _PI),
-            lambda q: 1.0 - q, lambda q: -jnp.ones_like(q)),
-    _Family("quadratic", "Wp222", 2.0, (1.0, 2 / _PI, 5 / (4 * _PI)),
-            # 3/16 q^2 - 3/4 q + 3/4 == 3/16 (2 - q)^2, factored: no cancellation near q = 2.
-            lambda q: 0.1875 * (2.0 - q) ** 2, lambda q: -0.375 * (2.0 - q)),
-    _Family("cubic", "Wp322", 2.0, (2 / 3, 10 / (7 * _PI), 1 / _PI),
-            _cubic, _dcubic),
-    _Family("wendland", "Wp522", 2.0, (3 / 4, 7 / (4 * _PI), 21 / (16 * _PI)),
-            lambda q: (1.0 - 0.5 * q) ** 4 * (2.0 * q + 1.0),
-            lambda q: -5.0 * q * (1.0 - 0.5 * q) ** 3),
-    _Family("gaussian", "We210", 3.0, _GAUSS_NORM,
-            lambda q: jnp.exp(-(q**2)), lambda q: -2.0 * q * jnp.exp(-(q**2))),
+    _Family(
+        "tophat",
+        "Wp011",
+        1.0,
+        (1 / 2, 1 / _PI, 3 / (4 * _PI)),
+        lambda q: jnp.ones_like(q),
+        lambda q: jnp.zeros_like(q),
+    ),
+    _Family(
+        "linear",
+        "Wp111",
+        1.0,
+        (1.0, 3 / _PI, 3 / _PI),
+        lambda q: 1.0 - q,
+        lambda q: -jnp.ones_like(q),
+    ),
+    _Family(
+        "quadratic",
+        "Wp222",
+        2.0,
+        (1.0, 2 / _PI, 5 / (4 * _PI)),
+        # 3/16 q^2 - 3/4 q + 3/4 == 3/16 (2 - q)^2, factored: no cancellation near q = 2.
+        lambda q: 0.1875 * (2.0 - q) ** 2,
+        lambda q: -0.375 * (2.0 - q),
+    ),
+    _Family("cubic", "Wp322", 2.0, (2 / 3, 10 / (7 * _PI), 1 / _PI), _cubic, _dcubic),
+    _Family(
+        "wendland",
+        "Wp522",
+        2.0,
+        (3 / 4, 7 / (4 * _PI), 21 / (16 * _PI)),
+        lambda q: (1.0 - 0.5 * q) ** 4 * (2.0 * q + 1.0),
+        lambda q: -5.0 * q * (1.0 - 0.5 * q) ** 3,
+    ),
+    _Family(
+        "gaussian",
+        "We210",
+        3.0,
+        _GAUSS_NORM,
+        lambda q: jnp.exp(-(q**2)),
+        lambda q: -2.0 * q * jnp.exp(-(q**2)),
+    ),
 )
 _FAMILY_BY_NAME = {f.name: f for f in _FAMILIES}
 
@@ -158,7 +187,9 @@ def kernel_by_id(kernel_id: int) -> Kernel:
     except TypeError:
         idx = None
     if idx is None or not 0 <= idx < len(KERNELS):
-        raise ValueError(f"kernel id must be an integer in 0..{len(KERNELS) - 1}, got {kernel_id!r}")
+        raise ValueError(
+            f"kernel id must be an integer in 0..{len(KERNELS) - 1}, got {kernel_id!r}"
+        )
     return KERNELS[idx]
 
 

@@ -38,8 +38,16 @@ def kuramoto(ctx, call, args):
 
 def register(reg: Registry) -> None:
     """Add the interaction laws to ``reg``."""
-    reg.register(FunctionSpec(
-        "kuramoto", (3,), kuramoto,
-        "spatially coupled Kuramoto sum_j sin(theta_j - theta_i) W(d_ij, radius), d_ij <= radius",
-        "interaction", "kuramoto(theta, radius, kernel)", kind="special", static_args=(2,),
-        requires=(Neighbours(radius_arg=1, kernel_arg=2, inclusive=True),)))
+    reg.register(
+        FunctionSpec(
+            "kuramoto",
+            (3,),
+            kuramoto,
+            "spatially coupled Kuramoto sum_j sin(theta_j - theta_i) W(d_ij, radius), d_ij <= radius",
+            "interaction",
+            "kuramoto(theta, radius, kernel)",
+            kind="special",
+            static_args=(2,),
+            requires=(Neighbours(radius_arg=1, kernel_arg=2, inclusive=True),),
+        )
+    )

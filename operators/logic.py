@@ -26,12 +26,14 @@ def _as_number(flag, like):
 def _compare(op):
     def impl(a, b):
         return _as_number(op(first(a), first(b)), a)
+
     return impl
 
 
 def _logic(op):
     def impl(a, b):
         return _as_number(op(first(a) != 0, first(b) != 0), a)
+
     return impl
 
 
@@ -43,8 +45,10 @@ def logical_not(a):
 def select(cond, a, b):
     """a where first(cond) is non-zero, else b (both evaluated; equal shapes)."""
     if a.shape != b.shape:
-        raise ArgumentProblem(f"if(c, a, b) needs a and b of the same shape, not "
-                              f"{describe_shape(a.shape)} and {describe_shape(b.shape)}")
+        raise ArgumentProblem(
+            f"if(c, a, b) needs a and b of the same shape, not "
+            f"{describe_shape(a.shape)} and {describe_shape(b.shape)}"
+        )
     return jnp.where(first(cond) != 0, a, b)
 
 
@@ -69,8 +73,18 @@ def register(reg: Registry) -> None:
         reg.register(FunctionSpec(name, (2,), _compare(op), doc, "comparison", f"{name}(a, b)"))
     for name, (op, doc) in LOGIC.items():
         reg.register(FunctionSpec(name, (2,), _logic(op), doc, "logic", f"{name}(a, b)"))
-    reg.register(FunctionSpec("not", (1,), logical_not, "logical not of the first element",
-                              "logic", "not(a)"))
-    reg.register(FunctionSpec("if", (3,), select,
-                              "a if first(cond) is non-zero else b (both are evaluated)",
-                              "logic", "if(cond, a, b)"))
+    reg.register(
+        FunctionSpec(
+            "not", (1,), logical_not, "logical not of the first element", "logic", "not(a)"
+        )
+    )
+    reg.register(
+        FunctionSpec(
+            "if",
+            (3,),
+            select,
+            "a if first(cond) is non-zero else b (both are evaluated)",
+            "logic",
+            "if(cond, a, b)",
+        )
+    )

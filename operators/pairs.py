@@ -51,7 +51,7 @@ class KernelTerms:
     W: jax.Array
     F: jax.Array
     W0: Any
-    dense: Any = None           # W as an (N, N+G+1) matrix, when that is the faster layout
+    dense: Any = None  # W as an (N, N+G+1) matrix, when that is the faster layout
 
 
 class PairSource(Protocol):
@@ -63,11 +63,13 @@ class PairSource(Protocol):
 
     def gather(self, values: jax.Array, parity: bool = False) -> jax.Array: ...
 
-    def kernel_terms(self, kernel, h: Val, radius_node: Node,
-                     inclusive: bool = False) -> KernelTerms: ...
+    def kernel_terms(
+        self, kernel, h: Val, radius_node: Node, inclusive: bool = False
+    ) -> KernelTerms: ...
 
-    def weighted_sum(self, terms: KernelTerms, values: jax.Array,
-                     parity: bool = False) -> jax.Array: ...
+    def weighted_sum(
+        self, terms: KernelTerms, values: jax.Array, parity: bool = False
+    ) -> jax.Array: ...
 
     def is_asymmetric(self, name: str) -> bool: ...
 
@@ -78,8 +80,11 @@ def source(ctx) -> PairSource:
     """The context's neighbourhood, or a clear error where there is none."""
     src = getattr(ctx, "interactions", None)
     if src is None:
-        raise ArgumentProblem("this operator sums over neighbours and needs a particle scene "
-                              "(it cannot run in sfl.evaluate)", shape=False)
+        raise ArgumentProblem(
+            "this operator sums over neighbours and needs a particle scene "
+            "(it cannot run in sfl.evaluate)",
+            shape=False,
+        )
     return src
 
 
@@ -183,6 +188,9 @@ def select_kernel(src: PairSource, val: Val, arg: int) -> Kernel:
     except ValueError as err:
         raise ArgumentProblem(str(err), arg=arg, shape=False) from None
     if kernel.dim != src.dim:
-        raise ArgumentProblem(f"kernel {kernel.name} is {kernel.dim}-D but the scene is "
-                              f"{src.dim}-D", arg=arg, shape=False)
+        raise ArgumentProblem(
+            f"kernel {kernel.name} is {kernel.dim}-D but the scene is {src.dim}-D",
+            arg=arg,
+            shape=False,
+        )
     return kernel

@@ -19,8 +19,10 @@ from sfl.registry import FunctionSpec, Registry
 def _draw(ctx, args, sample):
     a, b = args
     if a.tshape != b.tshape:
-        raise ArgumentProblem(f"both arguments need the same shape, not {describe_shape(a.tshape)}"
-                              f" and {describe_shape(b.tshape)}")
+        raise ArgumentProblem(
+            f"both arguments need the same shape, not {describe_shape(a.tshape)}"
+            f" and {describe_shape(b.tshape)}"
+        )
     per_particle = ctx.per_particle or a.per_particle or b.per_particle
     shape = ((ctx.n,) if per_particle else ()) + a.tshape
     x = sample(ctx.random_key(), shape, ctx.dtype)
@@ -55,5 +57,4 @@ def register(reg: Registry) -> None:
         ("nrand", normal, "normal random number", "nrand(mean, std)"),
         ("lnrand", lognormal, "log-normal random number exp(N(m, s))", "lnrand(m, s)"),
     ]:
-        reg.register(FunctionSpec(name, (2,), fn, doc, "random", sig, kind="special",
-                                  random=True))
+        reg.register(FunctionSpec(name, (2,), fn, doc, "random", sig, kind="special", random=True))

@@ -28,8 +28,10 @@ def _mask(ctx, data):
 
 def _scalar_only(name, val):
     if val.tshape != ():
-        raise ArgumentProblem(f"{name} needs a scalar per particle, not "
-                              f"{describe_shape(val.tshape)} (apply magnitude() or elem() first)")
+        raise ArgumentProblem(
+            f"{name} needs a scalar per particle, not "
+            f"{describe_shape(val.tshape)} (apply magnitude() or elem() first)"
+        )
 
 
 def fmin(ctx, call, args):
@@ -73,9 +75,12 @@ def fmean(ctx, call, args):
 
 def register(reg: Registry) -> None:
     """Add fmin, fmax, fsum and fmean to ``reg``."""
-    for name, fn, doc in [("fmin", fmin, "minimum over particles (scalar field)"),
-                          ("fmax", fmax, "maximum over particles (scalar field)"),
-                          ("fsum", fsum, "sum over particles"),
-                          ("fmean", fmean, "mean over particles")]:
-        reg.register(FunctionSpec(name, (1,), fn, doc, "reduction", f"{name}(expr)",
-                                  kind="special"))
+    for name, fn, doc in [
+        ("fmin", fmin, "minimum over particles (scalar field)"),
+        ("fmax", fmax, "maximum over particles (scalar field)"),
+        ("fsum", fsum, "sum over particles"),
+        ("fmean", fmean, "mean over particles"),
+    ]:
+        reg.register(
+            FunctionSpec(name, (1,), fn, doc, "reduction", f"{name}(expr)", kind="special")
+        )

@@ -19,8 +19,7 @@ from sfl.errors import ArgumentProblem
 from sfl.evaluator import describe_shape
 from sfl.registry import FunctionSpec, Registry
 
-from .pairs import (finish, neighbour_sum, operand, pair, scalar_operand, select_kernel,
-                    source)
+from .pairs import finish, neighbour_sum, operand, pair, scalar_operand, select_kernel, source
 from .requirements import Neighbours
 
 FIVE = "A, m, rho, kernel, h"
@@ -70,10 +69,10 @@ def sph_sample(ctx, call, args):
     t = p.A.tshape
     n = p.src.positions().shape[0]
     node = call.args[0]
-    own = p.A.own() * pair(p.m.own() / p.rho.own() * p.terms.W0, t)    # the particle itself
-    if isinstance(node, Name) and node.id == "r":      # positions: x_j = x_i + r_ji, gathered
+    own = p.A.own() * pair(p.m.own() / p.rho.own() * p.terms.W0, t)  # the particle itself
+    if isinstance(node, Name) and node.id == "r":  # positions: x_j = x_i + r_ji, gathered
         total = neighbour_sum(p.inside, p.A.j * pair(p.volume_j() * p.terms.W, t))
-    else:                                              # sum_j W_ij (A V)_j, maybe as a matmul
+    else:  # sum_j W_ij (A V)_j, maybe as a matmul
         volume = jnp.broadcast_to(p.m.own() / p.rho.own(), (n,))
         values = jnp.broadcast_to(p.A.own(), (n,) + t) * pair(volume, t)
         parity = isinstance(node, Name) and p.src.is_asymmetric(node.id)
@@ -106,13 +105,15 @@ def _gradient(kind):
         dim = p.src.dim
         t = p.A.tshape
         if t not in ((),) + _vector_shapes(dim):
-            raise ArgumentProblem(f"{call.func} needs a scalar or a vector operand, not "
-                                  f"{describe_shape(t)}", arg=0)
+            raise ArgumentProblem(
+                f"{call.func} needs a scalar or a vector operand, not {describe_shape(t)}", arg=0
+            )
         x, w = _combination(kind, p)
-        coef = -w * p.terms.F                         # (N, K)
+        coef = -w * p.terms.F  # (N, K)
         if t == ():
             return p.sum(pair(x * coef, ())[..., None] * p.r_ji)
         return p.sum(x[..., :, None] * p.r_ji[..., None, :] * pair(coef, (1, 1)))
+
     return impl
 
 
@@ -122,13 +123,17 @@ def _divergence(kind):
         dim = p.src.dim
         t = p.A.tshape
         if t != (dim,) and t != (dim, dim):
-            raise ArgumentProblem(f"{call.func} needs a vector or a d x d matrix operand, not "
-                                  f"{describe_shape(t)} (use sph_G for a scalar)", arg=0)
+            raise ArgumentProblem(
+                f"{call.func} needs a vector or a d x d matrix operand, not "
+                f"{describe_shape(t)} (use sph_G for a scalar)",
+                arg=0,
+            )
         x, w = _combination(kind, p)
         coef = -w * p.terms.F
         if t == (dim,):
             return p.sum(jnp.sum(x * p.r_ji, axis=-1) * coef)
         return p.sum(jnp.einsum("nkab,nkb->nka", x, p.r_ji) * pair(coef, (1,)))
+
     return impl
 
 
@@ -145,8 +150,7 @@ def _combination(kind, p):
     if kind == "11":
         x = Ai / pair(p.rho.i**2, t) + Aj / pair(p.rho.j**2, t)
         return x, p.m.j * p.rho.i
-    return jnp.broadcast_to(Aj, jnp.broadcast_shapes(jnp.shape(Aj), jnp.shape(Ai))), \
-        p.volume_j()
+    return jnp.broadcast_to(Aj, jnp.broadcast_shapes(jnp.shape(Aj), jnp.shape(Ai))), p.volume_j()
 
 
 def sph_laplace0(ctx, call, args):
@@ -197,8 +201,9 @@ def sph_tensile(ctx, call, args):
         Rj = jnp.where(Aj > 0, -Aj / pair(rho_j2, t), 0.0)
         R = 0.2 * (Ri + Rj)
     else:
-        raise ArgumentProblem(f"sph_T needs a scalar or a vector operand, not "
-                              f"{describe_shape(t)}", arg=1)
+        raise ArgumentProblem(
+            f"sph_T needs a scalar or a vector operand, not {describe_shape(t)}", arg=1
+        )
     b_ij = 0.5 * (B.i + B.j)
     ref = p.kernel.value(b_ij, p.terms.h_ij)
     ratio = jnp.where(ref != 0, p.terms.W / jnp.where(ref != 0, ref, 1.0), 0.0)
@@ -218,8 +223,10 @@ def sph_avisc0(ctx, call, args):
     """sph_A / sph_A0: where (A_j - A_i).r_ji < 0: -r_ji ((A_j - A_i).r_ji) V_j W'/d^3."""
     p = _Pairs(ctx, call, args, 0, vector=True)
     if p.A.tshape != (p.src.dim,):
-        raise ArgumentProblem(f"{call.func} needs a vector operand (a velocity), not "
-                              f"{describe_shape(p.A.tshape)}", arg=0)
+        raise ArgumentProblem(
+            f"{call.func} needs a vector operand (a velocity), not {describe_shape(p.A.tshape)}",
+            arg=0,
+        )
     return _avisc(p, p.A.j - p.A.i)
 
 
@@ -228,8 +235,9 @@ def sph_avisc1(ctx, call, args):
     p = _Pairs(ctx, call, args, 1, vector=True)
     dim = p.src.dim
     if p.A.tshape != (dim,):
-        raise ArgumentProblem(f"sph_A1 needs a vector operand, not "
-                              f"{describe_shape(p.A.tshape)}", arg=1)
+        raise ArgumentProblem(
+            f"sph_A1 needs a vector operand, not {describe_shape(p.A.tshape)}", arg=1
+        )
     (b,), (bnode,) = p.lead_args
     B = operand(ctx, p.src, b, bnode, vector=True)
     bi = B.i[..., 0] if B.tshape else B.i
@@ -249,9 +257,13 @@ TABLE = [
     ("sph_G00", FIVE, _gradient("00"), "gradient, difference form, V_j = m_j/rho_j", True),
     ("sph_G01", FIVE, _gradient("01"), "gradient, difference form, m_j/rho_i", True),
     ("sph_G10", FIVE, _gradient("10"), "gradient, sum form (A_j + A_i)", True),
-    ("sph_G11", FIVE, _gradient("11"),
-     "symmetric gradient rho_i sum m_j (A_i/rho_i^2 + A_j/rho_j^2) grad W (conserves momentum)",
-     True),
+    (
+        "sph_G11",
+        FIVE,
+        _gradient("11"),
+        "symmetric gradient rho_i sum m_j (A_i/rho_i^2 + A_j/rho_j^2) grad W (conserves momentum)",
+        True,
+    ),
     ("sph_G", FIVE, _gradient("plain"), "gradient, plain form sum_j A_j V_j grad W", True),
     ("sph_D00", FIVE, _divergence("00"), "divergence, difference form", True),
     ("sph_D01", FIVE, _divergence("01"), "divergence, difference form, m_j/rho_i", True),
@@ -273,7 +285,16 @@ def register(reg: Registry) -> None:
     for name, sig, fn, doc, _ in TABLE:
         n_args = len(sig.split(","))
         lead = n_args - 5
-        reg.register(FunctionSpec(
-            name, (n_args,), fn, doc, "sph", f"{name}({sig})", kind="special",
-            static_args=(lead + 3,),
-            requires=(Neighbours(radius_arg=lead + 4, kernel_arg=lead + 3),)))
+        reg.register(
+            FunctionSpec(
+                name,
+                (n_args,),
+                fn,
+                doc,
+                "sph",
+                f"{name}({sig})",
+                kind="special",
+                static_args=(lead + 3,),
+                requires=(Neighbours(radius_arg=lead + 4, kernel_arg=lead + 3),),
+            )
+        )

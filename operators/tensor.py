@@ -20,8 +20,9 @@ from sfl.registry import FunctionSpec, Registry
 def _square(name: str, m, arg: int = 0):
     mm = as_matrix(m)
     if mm.shape[0] != mm.shape[1]:
-        raise ArgumentProblem(f"{name} needs a square matrix, not {describe_shape(m.shape)}",
-                              arg=arg)
+        raise ArgumentProblem(
+            f"{name} needs a square matrix, not {describe_shape(m.shape)}", arg=arg
+        )
     return mm
 
 
@@ -47,8 +48,9 @@ def elem(t, row, col):
             raise ArgumentProblem(f"elem index ({cr:g}, {cc:g}) is not a finite number")
         flat = int(cr) * cols + int(cc)
         if not 0 <= flat < t.size or cr < 0 or cc < 0:
-            raise ArgumentProblem(f"elem index ({int(cr)}, {int(cc)}) is outside "
-                                  f"{describe_shape(t.shape)}")
+            raise ArgumentProblem(
+                f"elem index ({int(cr)}, {int(cc)}) is outside {describe_shape(t.shape)}"
+            )
         return t.reshape(-1)[flat]
     flat = (r * cols + c).astype(jnp.int32)
     return t.reshape(-1)[jnp.clip(flat, 0, t.size - 1)]
@@ -70,9 +72,11 @@ def _det(mm):
         return mm[0, 0]
     if n == 2:
         return mm[0, 0] * mm[1, 1] - mm[0, 1] * mm[1, 0]
-    return (mm[0, 0] * (mm[1, 1] * mm[2, 2] - mm[1, 2] * mm[2, 1])
-            - mm[0, 1] * (mm[1, 0] * mm[2, 2] - mm[1, 2] * mm[2, 0])
-            + mm[0, 2] * (mm[1, 0] * mm[2, 1] - mm[1, 1] * mm[2, 0]))
+    return (
+        mm[0, 0] * (mm[1, 1] * mm[2, 2] - mm[1, 2] * mm[2, 1])
+        - mm[0, 1] * (mm[1, 0] * mm[2, 2] - mm[1, 2] * mm[2, 0])
+        + mm[0, 2] * (mm[1, 0] * mm[2, 1] - mm[1, 1] * mm[2, 0])
+    )
 
 
 def determinant(m):
@@ -91,8 +95,10 @@ def _adjugate(mm):
         for j in range(3):
             rows = [r for r in range(3) if r != i]
             cols = [c for c in range(3) if c != j]
-            minor = (mm[rows[0], cols[0]] * mm[rows[1], cols[1]]
-                     - mm[rows[0], cols[1]] * mm[rows[1], cols[0]])
+            minor = (
+                mm[rows[0], cols[0]] * mm[rows[1], cols[1]]
+                - mm[rows[0], cols[1]] * mm[rows[1], cols[0]]
+            )
             cof[i][j] = minor if (i + j) % 2 == 0 else -minor
     return jnp.array(cof).T
 
@@ -114,8 +120,10 @@ def identity(n):
 def cross(a, b):
     """Cross product of two 3-vectors."""
     if a.shape != (3,) or b.shape != (3,):
-        raise ArgumentProblem(f"cross needs two 3-vectors, not {describe_shape(a.shape)} and "
-                              f"{describe_shape(b.shape)}")
+        raise ArgumentProblem(
+            f"cross needs two 3-vectors, not {describe_shape(a.shape)} and "
+            f"{describe_shape(b.shape)}"
+        )
     return jnp.cross(a, b)
 
 
@@ -174,22 +182,46 @@ def logm(m):
 
 
 TABLE = [
-    ("magnitude", 1, magnitude, "norm of a vector, |x| of a scalar, Frobenius norm of a matrix",
-     "magnitude(v)", ()),
-    ("elem", 3, elem, "element T[row*cols+col] of the row-major flattening (0-based)",
-     "elem(T, row, col)", ()),
+    (
+        "magnitude",
+        1,
+        magnitude,
+        "norm of a vector, |x| of a scalar, Frobenius norm of a matrix",
+        "magnitude(v)",
+        (),
+    ),
+    (
+        "elem",
+        3,
+        elem,
+        "element T[row*cols+col] of the row-major flattening (0-based)",
+        "elem(T, row, col)",
+        (),
+    ),
     ("transpose", 1, transpose, "transpose (column <-> row vector)", "transpose(M)", ()),
     ("trace", 1, trace, "trace of a square matrix", "trace(M)", ()),
     ("determinant", 1, determinant, "determinant of a square matrix", "determinant(M)", ()),
     ("inverse", 1, inverse, "inverse of a square matrix (adjugate/determinant)", "inverse(M)", ()),
-    ("identity", 1, identity, "n x n identity matrix (n known before the run)", "identity(n)",
-     (0,)),
+    (
+        "identity",
+        1,
+        identity,
+        "n x n identity matrix (n known before the run)",
+        "identity(n)",
+        (0,),
+    ),
     ("cross", 2, cross, "cross product of two 3-vectors", "cross(a, b)", ()),
     ("deQ", 1, de_q, "Q of the Gram-Schmidt QR decomposition", "deQ(M)", ()),
     ("deR", 1, de_r, "R of the Gram-Schmidt QR decomposition", "deR(M)", ()),
     ("eigsys", 1, eigsys, "eigenvector matrix of a symmetric matrix", "eigsys(M)", ()),
-    ("eigval", 1, eigval, "diagonal eigenvalue matrix U^T M U of a symmetric matrix",
-     "eigval(M)", ()),
+    (
+        "eigval",
+        1,
+        eigval,
+        "diagonal eigenvalue matrix U^T M U of a symmetric matrix",
+        "eigval(M)",
+        (),
+    ),
     ("logm", 1, logm, "matrix logarithm of a symmetric positive-definite matrix", "logm(M)", ()),
 ]
 

@@ -18,11 +18,11 @@ class Node:
 
     span: Span = field(compare=False)
 
-    def children(self) -> tuple["Node", ...]:
+    def children(self) -> tuple[Node, ...]:
         """Direct sub-expressions, left to right."""
         return ()
 
-    def walk(self) -> Iterator["Node"]:
+    def walk(self) -> Iterator[Node]:
         """This node and every node below it, depth first, left to right."""
         yield self
         for child in self.children():

@@ -53,8 +53,15 @@ class SFLError(NauticleError):
 
     kind = "SFL error"
 
-    def __init__(self, message: str, text: str | None = None, start: int | None = None,
-                 end: int | None = None, hint: str | None = None, where: str | None = None):
+    def __init__(
+        self,
+        message: str,
+        text: str | None = None,
+        start: int | None = None,
+        end: int | None = None,
+        hint: str | None = None,
+        where: str | None = None,
+    ):
         super().__init__(message)
         self.message = message
         self.text = text
@@ -63,13 +70,13 @@ class SFLError(NauticleError):
         self.hint = hint
         self.where = where
 
-    def located(self, where: str) -> "SFLError":
+    def located(self, where: str) -> SFLError:
         """Return this error with a description of where the text came from (set once)."""
         if self.where is None:
             self.where = where
         return self
 
-    def with_source(self, text: str, start: int, end: int) -> "SFLError":
+    def with_source(self, text: str, start: int, end: int) -> SFLError:
         """Attach source text and span if the error has none yet."""
         if self.text is None:
             self.text, self.start, self.end = text, start, end

@@ -21,8 +21,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from .ast import BinOp, Call, Expression, Name, Neg, Node, Number, Tensor
-from .errors import (ArgumentProblem, SFLArgumentError, SFLError, SFLShapeError,
-                     UnknownFunctionError, UnknownSymbolError, did_you_mean)
+from .errors import (
+    ArgumentProblem,
+    SFLArgumentError,
+    SFLError,
+    SFLShapeError,
+    UnknownFunctionError,
+    UnknownSymbolError,
+    did_you_mean,
+)
 from .registry import FunctionSpec, Registry
 
 MAX_TENSOR = 3
@@ -94,8 +101,13 @@ class Context:
     (a field equation, a field's initial value, a condition on particles).
     """
 
-    def __init__(self, registry: Registry, dtype: Any = jnp.float32, n: int | None = None,
-                 per_particle: bool = False):
+    def __init__(
+        self,
+        registry: Registry,
+        dtype: Any = jnp.float32,
+        n: int | None = None,
+        per_particle: bool = False,
+    ):
         self.registry = registry
         self.dtype = jnp.dtype(dtype)
         self.n = n
@@ -107,9 +119,12 @@ class Context:
         const = self.registry.constants.get(name)
         if const is not None:
             return Val(np.asarray(const.value, dtype=self.dtype))
-        raise UnknownSymbolError(f"'{name}' is not defined{did_you_mean(name, self.known_names())}",
-                                 start=node.span[0], end=node.span[1],
-                                 hint=self.unknown_hint(name))
+        raise UnknownSymbolError(
+            f"'{name}' is not defined{did_you_mean(name, self.known_names())}",
+            start=node.span[0],
+            end=node.span[1],
+            hint=self.unknown_hint(name),
+        )
 
     def known_names(self) -> set[str]:
         """Every symbol name that :meth:`symbol` resolves (for 'did you mean')."""
@@ -121,9 +136,12 @@ class Context:
 
     def previous(self, name: str, node: Name) -> Val:
         """The value of ``name`` before its most recent assignment (history level 1)."""
-        raise SFLArgumentError(f"'{name}' has no history here: integrators that read the "
-                               "previous level (corrector, verlet_v) need a running scene",
-                               start=node.span[0], end=node.span[1])
+        raise SFLArgumentError(
+            f"'{name}' has no history here: integrators that read the "
+            "previous level (corrector, verlet_v) need a running scene",
+            start=node.span[0],
+            end=node.span[1],
+        )
 
     def random_key(self) -> jax.Array:
         """A fresh PRNG key for one random call site."""
@@ -177,27 +195,40 @@ def _evaluate_call(node: Call, ctx: Context) -> Val:
     spec: FunctionSpec | None = registry.function(node.func)
     if spec is None:
         if node.func in registry.unsupported:
-            raise UnknownFunctionError(f"'{node.func}' is not available in nauticle-jax",
-                                       start=node.name_span[0], end=node.name_span[1],
-                                       hint=registry.unsupported[node.func])
+            raise UnknownFunctionError(
+                f"'{node.func}' is not available in nauticle-jax",
+                start=node.name_span[0],
+                end=node.name_span[1],
+                hint=registry.unsupported[node.func],
+            )
         if node.func in registry.constants:
-            raise SFLArgumentError(f"'{node.func}' is a built-in constant, not a function",
-                                   start=node.name_span[0], end=node.name_span[1])
+            raise SFLArgumentError(
+                f"'{node.func}' is a built-in constant, not a function",
+                start=node.name_span[0],
+                end=node.name_span[1],
+            )
         raise UnknownFunctionError(
             f"'{node.func}' is not an SFL function{did_you_mean(node.func, registry.functions)}",
-            start=node.name_span[0], end=node.name_span[1],
-            hint="'nauticle functions' lists every function with its arguments")
+            start=node.name_span[0],
+            end=node.name_span[1],
+            hint="'nauticle functions' lists every function with its arguments",
+        )
     if len(node.args) not in spec.arity:
         raise SFLArgumentError(
             f"{spec.name} takes {spec.arity_text()} argument{'s' if spec.arity != (1,) else ''}"
-            f" ({spec.signature}), got {len(node.args)}", start=node.span[0], end=node.span[1])
+            f" ({spec.signature}), got {len(node.args)}",
+            start=node.span[0],
+            end=node.span[1],
+        )
     for i in spec.history_args:
         if not isinstance(node.args[i], Name):
             a = node.args[i]
             raise SFLArgumentError(
                 f"argument {i + 1} of {spec.name} must be a field or variable name, because "
-                f"{spec.name} reads its value before the last assignment", start=a.span[0],
-                end=a.span[1])
+                f"{spec.name} reads its value before the last assignment",
+                start=a.span[0],
+                end=a.span[1],
+            )
     args = [evaluate(a, ctx) for a in node.args]
     for i in spec.static_args:
         if args[i].static is None:
@@ -205,7 +236,9 @@ def _evaluate_call(node: Call, ctx: Context) -> Val:
             raise SFLArgumentError(
                 f"argument {i + 1} of {spec.name} must be known before the run (it decides "
                 "a kernel or a shape): use a literal, a built-in name or a constant",
-                start=a.span[0], end=a.span[1])
+                start=a.span[0],
+                end=a.span[1],
+            )
     try:
         if spec.kind == "elementwise":
             return lift(spec.impl, args)
@@ -236,19 +269,28 @@ def _evaluate_tensor(node: Tensor, ctx: Context) -> Val:
     n_rows = len(rows)
     n_cols = {len(r) for r in rows}
     if len(n_cols) != 1:
-        raise SFLShapeError("every row of a tensor literal needs the same number of ';'-separated"
-                            " columns", start=node.span[0], end=node.span[1])
+        raise SFLShapeError(
+            "every row of a tensor literal needs the same number of ';'-separated columns",
+            start=node.span[0],
+            end=node.span[1],
+        )
     n_cols = n_cols.pop()
     if n_rows > MAX_TENSOR or n_cols > MAX_TENSOR:
-        raise SFLShapeError(f"tensors are at most {MAX_TENSOR}x{MAX_TENSOR}; this literal is "
-                            f"{n_rows}x{n_cols}", start=node.span[0], end=node.span[1])
+        raise SFLShapeError(
+            f"tensors are at most {MAX_TENSOR}x{MAX_TENSOR}; this literal is {n_rows}x{n_cols}",
+            start=node.span[0],
+            end=node.span[1],
+        )
     comps = [evaluate(c, ctx) for row in rows for c in row]
     nodes = [c for row in rows for c in row]
     for c, cn in zip(comps, nodes):
         if c.tshape != ():
             raise SFLShapeError(
                 f"each component of a tensor literal with several components must be a scalar;"
-                f" this one is {describe_shape(c.tshape)}", start=cn.span[0], end=cn.span[1])
+                f" this one is {describe_shape(c.tshape)}",
+                start=cn.span[0],
+                end=cn.span[1],
+            )
     shape = canonical_shape((n_rows, n_cols))
 
     def build(*xs):
@@ -263,8 +305,11 @@ def evaluate(node: Node, ctx: Context) -> Val:
         return Val(np.asarray(node.value, dtype=ctx.dtype))
     if isinstance(node, Name):
         if ctx.registry.function(node.id) is not None and node.id not in ctx.known_names():
-            raise SFLArgumentError(f"'{node.id}' is a function; call it as {node.id}(...)",
-                                   start=node.span[0], end=node.span[1])
+            raise SFLArgumentError(
+                f"'{node.id}' is a function; call it as {node.id}(...)",
+                start=node.span[0],
+                end=node.span[1],
+            )
         return ctx.symbol(node.id, node)
     if isinstance(node, Call):
         return _evaluate_call(node, ctx)
@@ -282,8 +327,11 @@ def evaluate_expression(expr: Expression, ctx: Context, where: str | None = None
     try:
         return evaluate(expr.root, ctx)
     except SFLError as err:
-        err.with_source(expr.text, err.start if err.start is not None else 0,
-                        err.end if err.end is not None else len(expr.text))
+        err.with_source(
+            expr.text,
+            err.start if err.start is not None else 0,
+            err.end if err.end is not None else len(expr.text),
+        )
         if where:
             err.located(where)
         raise

@@ -18,10 +18,22 @@ from .errors import SFLSyntaxError
 MAX_DEPTH = 150  # deeper nesting is refused (it is never intended and would exhaust recursion)
 
 _TERMINALS = {
-    "PLUS": "'+'", "MINUS": "'-'", "STAR": "'*'", "SLASH": "'/'", "COLON": "':'",
-    "PERCENT": "'%'", "CIRCUMFLEX": "'^'", "LPAR": "'('", "RPAR": "')'", "COMMA": "','",
-    "VBAR": "'|'", "SEMICOLON": "';'", "NAME": "a name", "NUMBER": "a number",
-    "EQUAL": "'='", "$END": "the end of the text",
+    "PLUS": "'+'",
+    "MINUS": "'-'",
+    "STAR": "'*'",
+    "SLASH": "'/'",
+    "COLON": "':'",
+    "PERCENT": "'%'",
+    "CIRCUMFLEX": "'^'",
+    "LPAR": "'('",
+    "RPAR": "')'",
+    "COMMA": "','",
+    "VBAR": "'|'",
+    "SEMICOLON": "';'",
+    "NAME": "a name",
+    "NUMBER": "a number",
+    "EQUAL": "'='",
+    "$END": "the end of the text",
 }
 _OPERATORS = {"PLUS", "MINUS", "STAR", "SLASH", "COLON", "PERCENT", "CIRCUMFLEX"}
 
@@ -29,8 +41,13 @@ _OPERATORS = {"PLUS", "MINUS", "STAR", "SLASH", "COLON", "PERCENT", "CIRCUMFLEX"
 @functools.cache
 def _lark() -> Lark:
     grammar = (Path(__file__).with_name("grammar.lark")).read_text()
-    return Lark(grammar, parser="lalr", start=["start", "equation"], propagate_positions=True,
-                maybe_placeholders=True)
+    return Lark(
+        grammar,
+        parser="lalr",
+        start=["start", "equation"],
+        propagate_positions=True,
+        maybe_placeholders=True,
+    )
 
 
 class _Cols:
@@ -71,8 +88,13 @@ class _Build(Transformer_NonRecursive):
 
     def binop(self, meta, children):
         left, op, right = children
-        return BinOp(span=_span(meta), op=str(op), left=_as_node(left), right=_as_node(right),
-                     op_span=_tok_span(op))
+        return BinOp(
+            span=_span(meta),
+            op=str(op),
+            left=_as_node(left),
+            right=_as_node(right),
+            op_span=_tok_span(op),
+        )
 
     def neg(self, meta, children):
         return Neg(span=_span(meta), operand=_as_node(children[1]))
@@ -126,8 +148,10 @@ def _unclosed_paren(text: str, upto: int) -> int | None:
     return stack[-1] if stack else None
 
 
-_EQUALS_HINT = ("'=' may appear once, between the assigned name and its value; "
-                "to compare values use eq(a, b), lt(a, b), gte(a, b), ...")
+_EQUALS_HINT = (
+    "'=' may appear once, between the assigned name and its value; "
+    "to compare values use eq(a, b), lt(a, b), gte(a, b), ..."
+)
 
 
 def _syntax_error(text: str, err: lark.exceptions.UnexpectedInput) -> SFLSyntaxError:
@@ -148,13 +172,26 @@ def _syntax_error(text: str, err: lark.exceptions.UnexpectedInput) -> SFLSyntaxE
         pos = len(text)
         open_at = _unclosed_paren(text, pos)
         if open_at is not None and "RPAR" in expected:
-            return SFLSyntaxError("unexpected end of the text: a '(' is never closed", text,
-                                  open_at, open_at + 1, "add the missing ')'")
-        return SFLSyntaxError("unexpected end of the text", text, max(pos - 1, 0), pos,
-                              _expected_text(expected) or None)
+            return SFLSyntaxError(
+                "unexpected end of the text: a '(' is never closed",
+                text,
+                open_at,
+                open_at + 1,
+                "add the missing ')'",
+            )
+        return SFLSyntaxError(
+            "unexpected end of the text",
+            text,
+            max(pos - 1, 0),
+            pos,
+            _expected_text(expected) or None,
+        )
     start, end = tok.start_pos, tok.end_pos
-    what = f"unexpected {tok.type.lower()} {str(tok)!r}" if tok.type in ("NAME", "NUMBER") \
+    what = (
+        f"unexpected {tok.type.lower()} {str(tok)!r}"
+        if tok.type in ("NAME", "NUMBER")
         else f"unexpected {str(tok)!r}"
+    )
     hint = _expected_text(expected) or None
     if tok.type == "RPAR" and _unclosed_paren(text, start) is None:
         hint = "this ')' has no matching '('"
@@ -170,8 +207,12 @@ def _check_depth(node: Node, text: str) -> None:
     while stack:
         n, depth = stack.pop()
         if depth > MAX_DEPTH:
-            raise SFLSyntaxError(f"expression nested too deeply (more than {MAX_DEPTH} levels)",
-                                 text, n.span[0], n.span[1])
+            raise SFLSyntaxError(
+                f"expression nested too deeply (more than {MAX_DEPTH} levels)",
+                text,
+                n.span[0],
+                n.span[1],
+            )
         stack.extend((c, depth + 1) for c in n.children())
 
 
@@ -186,8 +227,9 @@ def _run(text: str, start: str):
     except lark.exceptions.UnexpectedInput as err:
         raise _syntax_error(text, err) from None
     except RecursionError:
-        raise SFLSyntaxError(f"expression nested too deeply (more than {MAX_DEPTH} levels)",
-                             text, 0, len(text)) from None
+        raise SFLSyntaxError(
+            f"expression nested too deeply (more than {MAX_DEPTH} levels)", text, 0, len(text)
+        ) from None
 
 
 def parse(text: str) -> Expression:
@@ -207,20 +249,30 @@ def parse_equation(text: str) -> Equation:
     left-hand side that is not a name.
     """
     if not isinstance(text, str):
-        raise SFLSyntaxError(f"an equation must be text 'lhs = rhs', got {type(text).__name__} "
-                             f"{text!r}")
+        raise SFLSyntaxError(
+            f"an equation must be text 'lhs = rhs', got {type(text).__name__} {text!r}"
+        )
     eqs = [i for i, ch in enumerate(text) if ch == "="]
     if not eqs:
-        raise SFLSyntaxError("an equation needs '=': write 'name = expression'", text, 0,
-                             len(text))
+        raise SFLSyntaxError("an equation needs '=': write 'name = expression'", text, 0, len(text))
     if len(eqs) > 1:
-        raise SFLSyntaxError("an equation has exactly one '='", text, eqs[1], eqs[1] + 1,
-                             "there is no '==' operator; compare with eq(a, b)")
-    lhs_text = text[:eqs[0]]
+        raise SFLSyntaxError(
+            "an equation has exactly one '='",
+            text,
+            eqs[1],
+            eqs[1] + 1,
+            "there is no '==' operator; compare with eq(a, b)",
+        )
+    lhs_text = text[: eqs[0]]
     stripped = lhs_text.strip()
     if not stripped:
-        raise SFLSyntaxError("the equation has nothing on the left of '='", text, eqs[0],
-                             eqs[0] + 1, "write 'name = expression'")
+        raise SFLSyntaxError(
+            "the equation has nothing on the left of '='",
+            text,
+            eqs[0],
+            eqs[0] + 1,
+            "write 'name = expression'",
+        )
     try:
         tok, rhs = _run(text, "equation")
     except SFLSyntaxError as err:
@@ -228,9 +280,13 @@ def parse_equation(text: str) -> Equation:
             lead = len(lhs_text) - len(lhs_text.lstrip())
             raise SFLSyntaxError(
                 "the left-hand side of an equation must be a single field or variable name",
-                text, lead, lead + len(stripped),
-                "write 'name = expression'; the name must already be declared") from None
+                text,
+                lead,
+                lead + len(stripped),
+                "write 'name = expression'; the name must already be declared",
+            ) from None
         raise
     _check_depth(rhs, text)
-    return Equation(text=text, lhs=str(tok), lhs_span=_tok_span(tok),
-                    rhs=Expression(text=text, root=rhs))
+    return Equation(
+        text=text, lhs=str(tok), lhs_span=_tok_span(tok), rhs=Expression(text=text, root=rhs)
+    )

@@ -19,8 +19,18 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-CATEGORIES = ("operator", "arithmetic", "tensor", "comparison", "logic", "random", "integrator",
-              "reduction", "sph", "interaction")
+CATEGORIES = (
+    "operator",
+    "arithmetic",
+    "tensor",
+    "comparison",
+    "logic",
+    "random",
+    "integrator",
+    "reduction",
+    "sph",
+    "interaction",
+)
 
 
 @dataclass(frozen=True)
@@ -40,10 +50,10 @@ class FunctionSpec:
     category: str
     signature: str
     kind: str = "elementwise"
-    static_args: tuple[int, ...] = ()     # must be known before the run (kernel, shape deciders)
-    history_args: tuple[int, ...] = ()    # must be symbols; their previous level is read
-    random: bool = False                  # draws from the carried PRNG key
-    requires: tuple[Any, ...] = ()        # requirement objects for the engine (see module doc)
+    static_args: tuple[int, ...] = ()  # must be known before the run (kernel, shape deciders)
+    history_args: tuple[int, ...] = ()  # must be symbols; their previous level is read
+    random: bool = False  # draws from the carried PRNG key
+    requires: tuple[Any, ...] = ()  # requirement objects for the engine (see module doc)
 
     def arity_text(self) -> str:
         """Human-readable accepted argument counts, e.g. ``"2"`` or ``"1 or 2"``."""
@@ -102,6 +112,8 @@ def install_default(registry: Registry) -> None:
 def default_registry() -> Registry:
     """The installed standard vocabulary (``import operators`` installs it)."""
     if not _DEFAULT:
-        raise LookupError("no SFL vocabulary is installed: 'import operators' (the standard "
-                          "one) or pass registry=... explicitly")
+        raise LookupError(
+            "no SFL vocabulary is installed: 'import operators' (the standard "
+            "one) or pass registry=... explicitly"
+        )
     return _DEFAULT[0]

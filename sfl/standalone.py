@@ -37,10 +37,12 @@ class _PlainContext(Context):
             return self._values[name]
         if name in self.registry.constants:
             return super().symbol(name, node)
-        raise UnknownSymbolError(f"'{name}' is not defined{did_you_mean(name, self.known_names())}",
-                                 start=node.span[0], end=node.span[1],
-                                 hint="pass it as a keyword argument: sfl.evaluate(text, "
-                                      f"{name}=...)")
+        raise UnknownSymbolError(
+            f"'{name}' is not defined{did_you_mean(name, self.known_names())}",
+            start=node.span[0],
+            end=node.span[1],
+            hint=f"pass it as a keyword argument: sfl.evaluate(text, {name}=...)",
+        )
 
     def known_names(self) -> set[str]:
         return set(self._values) | set(self.registry.constants)
@@ -58,9 +60,15 @@ def _as_array(value, dtype):
     return jnp.asarray(value, dtype)
 
 
-def evaluate(text: str, *, dtype: Any = None, key: jax.Array | None = None,
-             particles: dict[str, Any] | None = None, registry: Registry | None = None,
-             **symbols: Any):
+def evaluate(
+    text: str,
+    *,
+    dtype: Any = None,
+    key: jax.Array | None = None,
+    particles: dict[str, Any] | None = None,
+    registry: Registry | None = None,
+    **symbols: Any,
+):
     """Evaluate SFL ``text`` with the given symbols and return its value as an array.
 
     ``symbols`` are plain values: scalars, vectors ``(n,)``, row vectors ``(1, n)`` or

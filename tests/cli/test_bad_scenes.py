@@ -97,6 +97,7 @@ def assert_caret(err: str, text: str, token: str, nth: int = 0) -> None:
 
 # --- SFL errors in equations, with a caret under the offending text ---------------------------
 
+
 def test_syntax_error_caret_under_the_right_column(tmp_path, capsys):
     path = write_scene(tmp_path, "T = T + dt", "T = T + * dt")
     err = check_fails(capsys, path)
@@ -104,7 +105,7 @@ def test_syntax_error_caret_under_the_right_column(tmp_path, capsys):
     assert f"{path}:24" in err and f"{EQ}[0] 'clock'" in err
     assert "unexpected '*'" in err
     assert_caret(err, "T = T + * dt", "*")
-    assert "expected a value here" in err          # what would be valid
+    assert "expected a value here" in err  # what would be valid
 
 
 def test_unbalanced_parenthesis_missing_close(tmp_path, capsys):
@@ -120,7 +121,7 @@ def test_unbalanced_parenthesis_extra_close(tmp_path, capsys):
     err = check_fails(capsys, path)
     assert f"{path}:25" in err
     assert "no matching '('" in err
-    assert_caret(err, "y = euler(y, -k*y, dt))", ")", nth=1)     # the second, unmatched one
+    assert_caret(err, "y = euler(y, -k*y, dt))", ")", nth=1)  # the second, unmatched one
 
 
 def test_unknown_symbol_with_close_match(tmp_path, capsys):
@@ -137,7 +138,7 @@ def test_unknown_function_with_close_match(tmp_path, capsys):
     assert "Unknown function" in err and f"{path}:25" in err
     assert "(did you mean 'euler'?)" in err
     assert_caret(err, "y = eulr(y, -k*y, dt)", "eulr")
-    assert "nauticle functions" in err             # where to find the valid ones
+    assert "nauticle functions" in err  # where to find the valid ones
 
 
 def test_unknown_constant_suggests_builtin_constant(tmp_path, capsys):
@@ -183,8 +184,9 @@ def test_variable_equation_with_a_per_particle_right_hand_side(tmp_path, capsys)
 
 def test_condition_that_is_a_vector(tmp_path, capsys):
     # used to end in a JAX broadcasting traceback
-    path = write_scene(tmp_path, "y = euler(y, -k*y, dt)\n",
-                       "y = euler(y, -k*y, dt)\n        condition: 1|2\n")
+    path = write_scene(
+        tmp_path, "y = euler(y, -k*y, dt)\n", "y = euler(y, -k*y, dt)\n        condition: 1|2\n"
+    )
     err = check_fails(capsys, path)
     assert "Shape error" in err and f"{EQ}[1] 'decay'" in err and "condition" in err
     assert "a condition must be a scalar" in err and "2-vector" in err
@@ -210,49 +212,95 @@ def test_assigning_to_an_undeclared_name(tmp_path, capsys):
 
 # --- wrong YAML structure and types -------------------------------------------------------
 
-@pytest.mark.parametrize("old, new, expected", [
-    pytest.param("  parameter_space:\n    simulated_time: 0.1\n    print_interval: 0.05\n",
-                 "  parameter_space:\n    - simulated_time: 0.1\n    - print_interval: 0.05\n",
-                 [":27", "simulation.parameter_space", "expected a mapping of keys, got a list"],
-                 id="list-where-a-mapping-is-expected"),
-    pytest.param("simulated_time: 0.1", "simulated_time: {a: 1}",
-                 [":27", "simulation.parameter_space.simulated_time",
-                  "expected a value, got a mapping"],
-                 id="mapping-where-a-value-is-expected"),
-    pytest.param("      fields:\n        - k: k0*(1 + r)\n        - y: 1\n",
-                 "      fields:\n        k: k0*(1 + r)\n        y: 1\n",
-                 [":21", f"{WS}.fields", "expected a list ('- name: value' lines), got a mapping"],
-                 id="mapping-where-a-list-is-expected"),
-    pytest.param("print_interval: 0.05", "print_intervall: 0.05",
-                 [":28", "simulation.parameter_space.print_intervall",
-                  "unknown key 'print_intervall' (did you mean 'print_interval'?)",
-                  "valid keys here:", "simulated_time"],
-                 id="unknown-key-print_intervall"),
-    pytest.param("gip_dist: 1/8", "gip_dis: 1/8",
-                 [":19", f"{PS}.grid[0].gip_dis",
-                  "unknown key 'gip_dis' (did you mean 'gip_dist'?)", "valid keys here:", "gsize"],
-                 id="unknown-key-gip_dis"),
-    pytest.param("          boundary: cutoff\n", "",
-                 [":11", f"{PS}.domain", "the domain needs 'boundary'",
-                  "cell_size, minimum, maximum and boundary"],
-                 id="missing-domain-key"),
-    pytest.param("  case:", "  cas:",
-                 [":3", "simulation.cas", "unknown key 'cas' (did you mean 'case'?)"],
-                 id="unknown-section-close-to-case"),
-    pytest.param("          gid: 0\n", "          gid: 0\n          gid: 1\n",
-                 [":17", f"{PS}.grid[0].gid", "'gid' is given twice here"],
-                 id="repeated-key"),
-    pytest.param("        - y: 1\n", "        - y: 1\n          print: maybe\n",
-                 [":23", f"{WS}.fields[1].print", "expected true or false, got 'maybe'"],
-                 id="not-a-boolean"),
-    pytest.param("      - clock: T = T + dt\n", "      - clock:\n",
-                 [":24", f"{EQ}[0].clock", "expected a value, got an empty value"],
-                 id="empty-equation"),
-    pytest.param("- k0: 2", "- 2k: 2",
-                 [":5", f"{WS}.constants[0]", "'2k' is not a valid name",
-                  "letters, digits and '_'"],
-                 id="invalid-name"),
-])
+
+@pytest.mark.parametrize(
+    "old, new, expected",
+    [
+        pytest.param(
+            "  parameter_space:\n    simulated_time: 0.1\n    print_interval: 0.05\n",
+            "  parameter_space:\n    - simulated_time: 0.1\n    - print_interval: 0.05\n",
+            [":27", "simulation.parameter_space", "expected a mapping of keys, got a list"],
+            id="list-where-a-mapping-is-expected",
+        ),
+        pytest.param(
+            "simulated_time: 0.1",
+            "simulated_time: {a: 1}",
+            [":27", "simulation.parameter_space.simulated_time", "expected a value, got a mapping"],
+            id="mapping-where-a-value-is-expected",
+        ),
+        pytest.param(
+            "      fields:\n        - k: k0*(1 + r)\n        - y: 1\n",
+            "      fields:\n        k: k0*(1 + r)\n        y: 1\n",
+            [":21", f"{WS}.fields", "expected a list ('- name: value' lines), got a mapping"],
+            id="mapping-where-a-list-is-expected",
+        ),
+        pytest.param(
+            "print_interval: 0.05",
+            "print_intervall: 0.05",
+            [
+                ":28",
+                "simulation.parameter_space.print_intervall",
+                "unknown key 'print_intervall' (did you mean 'print_interval'?)",
+                "valid keys here:",
+                "simulated_time",
+            ],
+            id="unknown-key-print_intervall",
+        ),
+        pytest.param(
+            "gip_dist: 1/8",
+            "gip_dis: 1/8",
+            [
+                ":19",
+                f"{PS}.grid[0].gip_dis",
+                "unknown key 'gip_dis' (did you mean 'gip_dist'?)",
+                "valid keys here:",
+                "gsize",
+            ],
+            id="unknown-key-gip_dis",
+        ),
+        pytest.param(
+            "          boundary: cutoff\n",
+            "",
+            [
+                ":11",
+                f"{PS}.domain",
+                "the domain needs 'boundary'",
+                "cell_size, minimum, maximum and boundary",
+            ],
+            id="missing-domain-key",
+        ),
+        pytest.param(
+            "  case:",
+            "  cas:",
+            [":3", "simulation.cas", "unknown key 'cas' (did you mean 'case'?)"],
+            id="unknown-section-close-to-case",
+        ),
+        pytest.param(
+            "          gid: 0\n",
+            "          gid: 0\n          gid: 1\n",
+            [":17", f"{PS}.grid[0].gid", "'gid' is given twice here"],
+            id="repeated-key",
+        ),
+        pytest.param(
+            "        - y: 1\n",
+            "        - y: 1\n          print: maybe\n",
+            [":23", f"{WS}.fields[1].print", "expected true or false, got 'maybe'"],
+            id="not-a-boolean",
+        ),
+        pytest.param(
+            "      - clock: T = T + dt\n",
+            "      - clock:\n",
+            [":24", f"{EQ}[0].clock", "expected a value, got an empty value"],
+            id="empty-equation",
+        ),
+        pytest.param(
+            "- k0: 2",
+            "- 2k: 2",
+            [":5", f"{WS}.constants[0]", "'2k' is not a valid name", "letters, digits and '_'"],
+            id="invalid-name",
+        ),
+    ],
+)
 def test_yaml_structure(tmp_path, capsys, old, new, expected):
     path = write_scene(tmp_path, old, new)
     err = check_fails(capsys, path)
@@ -283,6 +331,7 @@ def test_missing_scene_file(tmp_path, capsys):
 
 # --- declarations -----------------------------------------------------------------------------
 
+
 def test_duplicate_equation_names(tmp_path, capsys):
     path = write_scene(tmp_path, "      - decay:", "      - clock: T = T + dt\n      - decay:")
     err = check_fails(capsys, path)
@@ -297,8 +346,14 @@ def test_duplicate_constant_names(tmp_path, capsys):
     assert "'k0' is already declared as a constant" in err
 
 
-@pytest.mark.parametrize("name, what", [("sin", "an SFL function"), ("id", "a built-in symbol"),
-                                        ("pi", "an SFL function or constant")])
+@pytest.mark.parametrize(
+    "name, what",
+    [
+        ("sin", "an SFL function"),
+        ("id", "a built-in symbol"),
+        ("pi", "an SFL function or constant"),
+    ],
+)
 def test_reserved_name_as_constant(tmp_path, capsys, name, what):
     path = write_scene(tmp_path, "- k0: 2", f"- {name}: 2")
     err = check_fails(capsys, path)
@@ -363,8 +418,9 @@ def test_constant_that_is_nan(tmp_path, capsys):
 
 
 def test_section_not_supported_yet(tmp_path, capsys):
-    path = write_scene(tmp_path, "  parameter_space:",
-                       "  splitter:\n    condition: 0\n  parameter_space:")
+    path = write_scene(
+        tmp_path, "  parameter_space:", "  splitter:\n    condition: 0\n  parameter_space:"
+    )
     err = check_fails(capsys, path)
     assert f"{path}:27" in err and "simulation.splitter" in err
     assert "not supported yet" in err and "refinement" in err
@@ -378,9 +434,13 @@ def test_grid_fill_not_supported_yet(tmp_path, capsys):
 
 # --- the domain and the grids -----------------------------------------------------------------
 
+
 def test_domain_component_count_mismatch(tmp_path, capsys):
-    path = write_scene(tmp_path, "          cell_size: 0.25\n          minimum: 0\n",
-                       "          cell_size: 0.25|0.25\n          minimum: 0|0|0\n")
+    path = write_scene(
+        tmp_path,
+        "          cell_size: 0.25\n          minimum: 0\n",
+        "          cell_size: 0.25|0.25\n          minimum: 0|0|0\n",
+    )
     err = check_fails(capsys, path)
     assert f"{path}:12" in err and f"{PS}.domain.minimum" in err
     assert "domain.minimum needs 2 components (one per axis, like cell_size), got 3" in err
@@ -395,9 +455,12 @@ def test_boundary_code_out_of_range(tmp_path, capsys):
 
 def test_grid_particles_outside_the_domain(tmp_path, capsys):
     # the second block is outside: the message must name grid[1], not grid[0]
-    path = write_scene(tmp_path, "          gip_dist: 1/8\n",
-                       "          gip_dist: 1/8\n        grid:\n          gid: 1\n"
-                       "          gpos: 3\n          gsize: 0.5\n          gip_dist: 1/8\n")
+    path = write_scene(
+        tmp_path,
+        "          gip_dist: 1/8\n",
+        "          gip_dist: 1/8\n        grid:\n          gid: 1\n"
+        "          gpos: 3\n          gsize: 0.5\n          gip_dist: 1/8\n",
+    )
     err = check_fails(capsys, path)
     assert f"{path}:21" in err and f"{PS}.grid[1]" in err
     assert "4 of the 4 particles of this grid lie outside the domain [[0.0], [1.0]]" in err
@@ -406,8 +469,11 @@ def test_grid_particles_outside_the_domain(tmp_path, capsys):
 
 
 def test_missing_grid_file(tmp_path, capsys):
-    path = write_scene(tmp_path, "          gpos: 0\n          gsize: 1\n          gip_dist: 1/8\n",
-                       "          file: points.txt\n")
+    path = write_scene(
+        tmp_path,
+        "          gpos: 0\n          gsize: 1\n          gip_dist: 1/8\n",
+        "          file: points.txt\n",
+    )
     err = check_fails(capsys, path)
     assert f"{path}:17" in err and f"{PS}.grid[0].file" in err
     assert "file 'points.txt' does not exist" in err and str(tmp_path / "points.txt") in err
@@ -415,14 +481,18 @@ def test_missing_grid_file(tmp_path, capsys):
 
 def test_grid_file_with_wrong_columns(tmp_path, capsys):
     (tmp_path / "points.txt").write_text("0.1 0.2\n0.3 0.4\n")
-    path = write_scene(tmp_path, "          gpos: 0\n          gsize: 1\n          gip_dist: 1/8\n",
-                       "          file: points.txt\n")
+    path = write_scene(
+        tmp_path,
+        "          gpos: 0\n          gsize: 1\n          gip_dist: 1/8\n",
+        "          file: points.txt\n",
+    )
     err = check_fails(capsys, path)
     assert f"{PS}.grid[0]" in err
     assert "'points.txt' has 2 columns; a 1-D scene needs exactly 1" in err
 
 
 # --- field files ------------------------------------------------------------------------------
+
 
 def test_missing_field_file(tmp_path, capsys):
     path = write_scene(tmp_path, "        - y: 1\n", "        - y: 1\n          file: y.txt\n")
@@ -450,6 +520,7 @@ def test_field_file_that_is_not_numbers(tmp_path, capsys):
 
 # --- parameter space and outputs --------------------------------------------------------------
 
+
 def test_print_interval_zero(tmp_path, capsys):
     path = write_scene(tmp_path, "print_interval: 0.05", "print_interval: 0")
     err = check_fails(capsys, path)
@@ -458,17 +529,21 @@ def test_print_interval_zero(tmp_path, capsys):
 
 
 def test_output_format_unknown(tmp_path, capsys):
-    path = write_scene(tmp_path, "print_interval: 0.05",
-                       "print_interval: 0.05\n    output_format: XML")
+    path = write_scene(
+        tmp_path, "print_interval: 0.05", "print_interval: 0.05\n    output_format: XML"
+    )
     err = check_fails(capsys, path)
     assert f"{path}:29" in err and "output_format is ASCII or BINARY, got 'XML'" in err
 
 
-@pytest.mark.parametrize("key, text, bad, near", [
-    ("data", "fmax(yy)", "yy", "y"),
-    ("condition", "write_cas", "write_cas", "write_case"),
-    ("time", "TT", "TT", "T"),
-])
+@pytest.mark.parametrize(
+    "key, text, bad, near",
+    [
+        ("data", "fmax(yy)", "yy", "y"),
+        ("condition", "write_cas", "write_cas", "write_case"),
+        ("time", "TT", "TT", "T"),
+    ],
+)
 def test_output_with_unknown_symbol(tmp_path, capsys, key, text, bad, near):
     # condition and time used to pass 'check'; data lacked the file and line
     block = "  output:\n    data: fmax(y)\n" if key != "data" else "  output:\n"
@@ -482,8 +557,9 @@ def test_output_with_unknown_symbol(tmp_path, capsys, key, text, bad, near):
 
 def test_run_simulation_with_unknown_symbol(tmp_path, capsys):
     # used to pass 'check' and fail only after the first frame, with no location
-    path = write_scene(tmp_path, "print_interval: 0.05",
-                       "print_interval: 0.05\n    run_simulation: lt(TT, 1)")
+    path = write_scene(
+        tmp_path, "print_interval: 0.05", "print_interval: 0.05\n    run_simulation: lt(TT, 1)"
+    )
     err = check_fails(capsys, path)
     assert f"{path}:29" in err and "simulation.parameter_space.run_simulation" in err
     assert "'TT' is not defined (did you mean 'T'?)" in err
@@ -492,8 +568,9 @@ def test_run_simulation_with_unknown_symbol(tmp_path, capsys):
 
 def test_run_simulation_per_particle(tmp_path, capsys):
     # used to pass 'check' and end the first frame of 'run' in a NumPy traceback
-    path = write_scene(tmp_path, "print_interval: 0.05",
-                       "print_interval: 0.05\n    run_simulation: lt(y, 2)")
+    path = write_scene(
+        tmp_path, "print_interval: 0.05", "print_interval: 0.05\n    run_simulation: lt(y, 2)"
+    )
     err = check_fails(capsys, path)
     assert f"{path}:29" in err and "simulation.parameter_space.run_simulation" in err
     assert "must be one value (true or false), but this gives a value per particle" in err
@@ -509,6 +586,7 @@ def test_run_of_a_bad_scene_exits_2(tmp_path, capsys):
 
 
 # --- the command line -------------------------------------------------------------------------
+
 
 def test_set_unknown_name(tmp_path, capsys):
     path = write_scene(tmp_path)
@@ -545,9 +623,15 @@ def test_valid_scene_passes_check(tmp_path, capsys):
 
 # --- the real console: no traceback, right exit codes ------------------------------------------
 
+
 def _console(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "nauticle_jax.cli", *args], capture_output=True,
-                          text=True, cwd=cwd, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "nauticle_jax.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
 
 
 def test_console_syntax_error(tmp_path):
@@ -564,8 +648,9 @@ def test_console_invalid_yaml_and_missing_file(tmp_path):
     script = shutil.which("nauticle") or str(Path(sys.executable).with_name("nauticle"))
     cmd = [script] if os.path.exists(script) else [sys.executable, "-m", "nauticle_jax.cli"]
     for scene, expected in ((path, "not valid YAML"), (tmp_path / "nope.yaml", "does not exist")):
-        res = subprocess.run([*cmd, "check", str(scene)], capture_output=True, text=True,
-                             timeout=300)
+        res = subprocess.run(
+            [*cmd, "check", str(scene)], capture_output=True, text=True, timeout=300
+        )
         assert res.returncode == 2, res.stderr
         assert "Traceback" not in res.stderr
         assert res.stderr.startswith("error: ") and expected in res.stderr
@@ -593,6 +678,6 @@ def test_console_divergence_exits_3_and_keeps_frames(tmp_path):
     assert "step 9" in err and "t = 0.09" in err
     assert "--resume" in err
     assert (out / "step_0000.vtk").is_file()
-    assert (out / "step_0001.vtk").is_file()        # the frame at t = 0.05 was good
+    assert (out / "step_0001.vtk").is_file()  # the frame at t = 0.05 was good
     assert (out / "scene.h5").is_file()
     assert str(out / "scene.h5") in err

@@ -5,8 +5,6 @@ relative step of 1e-6 is asserted below 1e-6 (the difference's own truncation er
 ~1e-10 relative, round-off ~1e-9).
 """
 
-import math
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -47,15 +45,19 @@ def test_taylor_green_gradient_matches_finite_differences(tgv):
 def test_gradient_through_neighbour_list_rebuilds(tgv):
     from pathlib import Path
 
-    text = Path(TGV).read_text().replace("boundary: periodic|periodic",
-                                         "boundary: periodic|periodic\n          skin: 1e-4")
-    text = text.replace("- dx: L/50", "- dx: L/20")     # a tiny skin: rebuilds every few steps
+    text = (
+        Path(TGV)
+        .read_text()
+        .replace("boundary: periodic|periodic", "boundary: periodic|periodic\n          skin: 1e-4")
+    )
+    text = text.replace("- dx: L/50", "- dx: L/20")  # a tiny skin: rebuilds every few steps
     scene = Scene(case_from_text(text, file=Path(TGV)))
     roll = Rollout(scene, steps=40, observables={"E": ENERGY}, dt=5e-4, every=40)
     final = roll.final_state(scene.params)
-    moved = np.abs(np.asarray(final.neighbours.reference)
-                   - np.asarray(scene.state.neighbours.reference)).max()
-    assert moved > 0                              # the list was rebuilt during the rollout
+    moved = np.abs(
+        np.asarray(final.neighbours.reference) - np.asarray(scene.state.neighbours.reference)
+    ).max()
+    assert moved > 0  # the list was rebuilt during the rollout
     loss = nj.jit(lambda p: roll(p)["E"][-1])
     grad = nj.jit(jax.grad(loss))(scene.params)
     fd = central_difference(loss, scene.params, "nu")
@@ -105,7 +107,7 @@ simulation:
 
 def test_fit_recovers_viscosity_within_one_percent(tgv):
     roll = Rollout(tgv, steps=60, observables={"E": ENERGY}, dt=5e-4, every=6)
-    target = nj.Target(roll.times, np.asarray(roll(tgv.params)["E"]))   # nu = 0.005
+    target = nj.Target(roll.times, np.asarray(roll(tgv.params)["E"]))  # nu = 0.005
     result = nj.fit(tgv, {"nu": 0.01}, target, ENERGY, dt=5e-4, optimizer="lbfgs", steps=25)
     assert result.values["nu"] == pytest.approx(0.005, rel=0.01)
     assert result.history[-1]["loss"] < 1e-3 * result.history[0]["loss"]
@@ -126,11 +128,29 @@ def test_fit_command_reads_a_csv_target_and_writes_results(tmp_path, tgv, capsys
     data = np.column_stack([roll.times, np.asarray(roll(tgv.params)["E"])])
     csv = tmp_path / "energy.csv"
     np.savetxt(csv, data, delimiter=",", header="time,E", comments="")
-    code = main(["fit", TGV, "--set", "dx=L/20", "--param", "nu=0.008", "--target", str(csv),
-                 "--observable", ENERGY, "--dt", "5e-4", "--steps", "15", "-o",
-                 str(tmp_path / "fit")])
+    code = main(
+        [
+            "fit",
+            TGV,
+            "--set",
+            "dx=L/20",
+            "--param",
+            "nu=0.008",
+            "--target",
+            str(csv),
+            "--observable",
+            ENERGY,
+            "--dt",
+            "5e-4",
+            "--steps",
+            "15",
+            "-o",
+            str(tmp_path / "fit"),
+        ]
+    )
     assert code == 0
     import json
+
     fitted = json.loads((tmp_path / "fit" / "fit.json").read_text())["fitted"]["nu"]
     assert fitted == pytest.approx(0.005, rel=0.01)
     assert (tmp_path / "fit" / "fit.png").is_file()
@@ -138,11 +158,15 @@ def test_fit_command_reads_a_csv_target_and_writes_results(tmp_path, tgv, capsys
 
 
 def test_checkpointing_reduces_gradient_memory(tgv):
-    loss_of = lambda roll: (lambda p: roll(p)["E"][-1])
+    def loss_of(roll):
+        return lambda p: roll(p)["E"][-1]
+
     plain = Rollout(tgv, steps=40, observables={"E": ENERGY}, dt=5e-4, checkpoint=None)
     stepwise = Rollout(tgv, steps=40, observables={"E": ENERGY}, dt=5e-4, checkpoint="step")
-    assert stepwise.memory(loss_of(stepwise))["temp_bytes"] < \
-        plain.memory(loss_of(plain))["temp_bytes"]
+    assert (
+        stepwise.memory(loss_of(stepwise))["temp_bytes"]
+        < plain.memory(loss_of(plain))["temp_bytes"]
+    )
     g1 = nj.jit(jax.grad(loss_of(plain)))(tgv.params)["nu"]
     g2 = nj.jit(jax.grad(loss_of(stepwise)))(tgv.params)["nu"]
     assert float(g1) == pytest.approx(float(g2), rel=1e-12)

@@ -19,8 +19,11 @@ def fitted_order(dts, errors):
 
 
 def final_error(scene_file, dt, field, exact, t_end=1.0, precision="double"):
-    scene = nj.load(f"{CASES}/{scene_file}", precision=precision,
-                    overrides={"dt": dt, "simulated_time": t_end, "print_interval": t_end})
+    scene = nj.load(
+        f"{CASES}/{scene_file}",
+        precision=precision,
+        overrides={"dt": dt, "simulated_time": t_end, "print_interval": t_end},
+    )
     result = scene.run()
     f = scene.fields(result.state)
     assert float(result.state.time) == t_end  # the output time is hit exactly
@@ -52,19 +55,20 @@ def _verlet_energy_history(dt, n_steps):
         return state, (f["x"], f["energy"])
 
     final, (xs, energies) = jax.jit(lambda s: jax.lax.scan(body, s, None, length=n_steps))(
-        scene.state)
+        scene.state
+    )
     w = np.asarray(scene.fields(scene.state)["w"])
     return final, np.asarray(xs), np.asarray(energies), w
 
 
 def test_velocity_verlet_energy_error_is_bounded_by_theory():
     dt = 0.05
-    _, _, energies, w = _verlet_energy_history(dt, 2000)   # t = 100: 16-32 periods
+    _, _, energies, w = _verlet_energy_history(dt, 2000)  # t = 100: 16-32 periods
     e0 = w**2 / 2
     rel = np.abs(energies / e0[None, :] - 1)
-    bound = (w * dt) ** 2 / 4           # max relative energy error of velocity Verlet
+    bound = (w * dt) ** 2 / 4  # max relative energy error of velocity Verlet
     assert np.all(rel.max(axis=0) <= bound * 1.0001)
-    assert np.all(rel.max(axis=0) >= bound * 0.97)        # the bound is attained (x = 0)
+    assert np.all(rel.max(axis=0) >= bound * 0.97)  # the bound is attained (x = 0)
     # no secular drift: the mean energy error over the last five periods equals the first's
     for p in range(len(w)):
         window = int(round(5 * 2 * np.pi / (w[p] * dt)))
@@ -86,9 +90,9 @@ def midpoint_reference(w, zeta, dt, n_steps):
     """NumPy float64 explicit midpoint for x'' = -w^2 x - 2 zeta w x', x(0) = 1, x'(0) = 0."""
     x, v = np.ones_like(w), np.zeros_like(w)
     for _ in range(n_steps):
-        a = -w**2 * x - 2 * zeta * w * v
+        a = -(w**2) * x - 2 * zeta * w * v
         x_half, v_half = x + v * dt / 2, v + a * dt / 2
-        a_half = -w**2 * x_half - 2 * zeta * w * v_half
+        a_half = -(w**2) * x_half - 2 * zeta * w * v_half
         x, v = x + v_half * dt, v + a_half * dt
     return x
 
@@ -111,19 +115,18 @@ def test_float32_and_float64_match_a_numpy_reference(precision, dtype):
     # the reference is the scheme, not the solution: its midpoint phase error, about
     # n (w dt)^3/6 = 0.025 rad at the fastest oscillator (amplitude ~0.16), stays in it
     wd = w * np.sqrt(1 - zeta**2)
-    analytic = np.exp(-zeta * w * t_end) * (np.cos(wd * t_end)
-                                            + zeta * w / wd * np.sin(wd * t_end))
+    analytic = np.exp(-zeta * w * t_end) * (np.cos(wd * t_end) + zeta * w / wd * np.sin(wd * t_end))
     assert 1e-3 < np.max(np.abs(want - analytic)) < 5e-3
 
-    scene = nj.load(f"{CASES}/damped_oscillators.yaml", precision=precision,
-                    overrides=overrides)
+    scene = nj.load(f"{CASES}/damped_oscillators.yaml", precision=precision, overrides=overrides)
     assert all(v.dtype == dtype for v in scene.state.fields.values())
     result = scene.run()
     assert float(result.state.time) == t_end
     got = np.asarray(scene.fields(result.state)["x"])
     assert got.dtype == dtype
-    np.testing.assert_allclose(got.astype(np.float64), want, rtol=0,
-                               atol=n_steps * np.finfo(dtype).eps)
+    np.testing.assert_allclose(
+        got.astype(np.float64), want, rtol=0, atol=n_steps * np.finfo(dtype).eps
+    )
 
 
 def _rk_errors(scheme, dts):
@@ -136,21 +139,31 @@ def _rk_errors(scheme, dts):
     text = path.read_text().replace("scheme: rk4", f"scheme: {scheme}")
     out = []
     for dt in dts:
-        case = apply_overrides(case_from_text(text, file=path),
-                               {"dt": dt, "simulated_time": 1, "print_interval": 1})
+        case = apply_overrides(
+            case_from_text(text, file=path), {"dt": dt, "simulated_time": 1, "print_interval": 1}
+        )
         scene = Scene(case)
         f = scene.fields(scene.run().state)
-        out.append((np.max(np.abs(np.asarray(f["x"]) - np.asarray(f["x_exact"]))),
-                    np.max(np.abs(np.asarray(f["y"]) - np.asarray(f["y_exact"])))))
+        out.append(
+            (
+                np.max(np.abs(np.asarray(f["x"]) - np.asarray(f["x_exact"]))),
+                np.max(np.abs(np.asarray(f["y"]) - np.asarray(f["y_exact"]))),
+            )
+        )
     return np.array(out)
 
 
-@pytest.mark.parametrize("scheme,order,dts", [("rk4", 4, [0.02, 0.01, 0.005]),
-                                               ("rk2", 2, [0.01, 0.005, 0.0025]),
-                                               ("heun", 2, [0.01, 0.005, 0.0025]),
-                                               ("euler", 1, [0.004, 0.002, 0.001])])
+@pytest.mark.parametrize(
+    "scheme,order,dts",
+    [
+        ("rk4", 4, [0.02, 0.01, 0.005]),
+        ("rk2", 2, [0.01, 0.005, 0.0025]),
+        ("heun", 2, [0.01, 0.005, 0.0025]),
+        ("euler", 1, [0.004, 0.002, 0.001]),
+    ],
+)
 def test_runge_kutta_convergence_orders(scheme, order, dts):
     errors = _rk_errors(scheme, dts)
     assert order - 0.1 < fitted_order(dts, errors[:, 0]) < order + 0.15
-    if scheme != "euler":   # the forced clock needs the stage times to keep its order
+    if scheme != "euler":  # the forced clock needs the stage times to keep its order
         assert order - 0.1 < fitted_order(dts, errors[:, 1]) < order + 0.3

@@ -37,16 +37,19 @@ def test_overflow_reallocates_and_equals_a_run_that_never_overflowed(monkeypatch
     k0 = squeezed.state.neighbours.capacity
     result = squeezed.run()
     k1 = result.state.neighbours.capacity
-    assert k1 > k0                       # the list grew (particles got ~2x denser per axis)
+    assert k1 > k0  # the list grew (particles got ~2x denser per axis)
     monkeypatch.setattr(Interactions, "capacity_multiplier", 8.0)
     roomy = Scene(case_from_text(CONVERGING))
     assert roomy.state.neighbours.capacity >= k1
     reference = roomy.run()
     assert not bool(reference.state.neighbours.did_overflow)
-    np.testing.assert_allclose(np.asarray(result.state.fields["rho"]),
-                               np.asarray(reference.state.fields["rho"]), rtol=1e-13)
+    np.testing.assert_allclose(
+        np.asarray(result.state.fields["rho"]),
+        np.asarray(reference.state.fields["rho"]),
+        rtol=1e-13,
+    )
     rho = np.asarray(result.state.fields["rho"])
-    assert rho.max() > 4                 # the density really rose (4x the lattice value 1)
+    assert rho.max() > 4  # the density really rose (4x the lattice value 1)
 
 
 def test_printed_appendix_a2_scene_loads_and_runs_unmodified():
@@ -54,7 +57,7 @@ def test_printed_appendix_a2_scene_loads_and_runs_unmodified():
     plan = scene.plan
     assert plan.n == 100 * 100 and plan.dt_mode == "variable" and plan.r_assigned
     assert plan.kernels == ("Wp32220", "Wp52220")
-    result = scene.run(max_frames=1)                       # t = 0.05, a few hundred steps
+    result = scene.run(max_frames=1)  # t = 0.05, a few hundred steps
     assert float(result.state.time) == 0.05
     assert result.steps > 100
     v = np.asarray(result.state.fields["v"])
@@ -107,8 +110,8 @@ def test_particles_leaving_a_cutoff_boundary_are_deactivated_and_reported(tmp_pa
     result = scene.run(progress=frames.append)
     alive = np.asarray(result.state.alive)
     x0 = np.asarray(scene.fields(scene.state)["r"])[:, 0]
-    np.testing.assert_array_equal(alive, x0 + 1.0 < 2.0)          # moved by 1 along x
-    assert [f.left for f in frames] == [16, 16] and frames[-1].alive == 32   # 2 columns each
+    np.testing.assert_array_equal(alive, x0 + 1.0 < 2.0)  # moved by 1 along x
+    assert [f.left for f in frames] == [16, 16] and frames[-1].alive == 32  # 2 columns each
     rho = np.asarray(result.state.fields["rho"])
     assert np.all(np.isfinite(rho[alive]))
     path = tmp_path / "scene.yaml"
@@ -147,5 +150,5 @@ def test_mirror_ghosts_complete_the_kernel_at_symmetric_walls():
     # ghosts flip the wall-normal component: a uniform (1, 1) field looks like (-1, 1) across
     # the wall, so XSPH smoothing pulls u_x down near the wall and leaves u_y alone
     assert np.all(smooth[near, 0] < 0) and np.max(np.abs(smooth[:, 1])) < 1e-12
-    assert np.all(smooth[r[:, 0] < 0.05, 0] < -0.1)               # the column at the wall
+    assert np.all(smooth[r[:, 0] < 0.05, 0] < -0.1)  # the column at the wall
     assert np.max(np.abs(smooth[(r[:, 0] > 0.2) & (r[:, 0] < 0.8), 0])) < 1e-12

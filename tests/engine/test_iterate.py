@@ -65,10 +65,11 @@ def test_newton_iteration_reaches_sqrt_a_to_1e_12_within_its_limit():
 def test_an_iteration_that_cannot_converge_is_counted_and_reported(tmp_path, capsys):
     # 3 Newton passes from x = 1 (every step) cannot reach 1e-14 for a up to 9.5
     text = NEWTON.replace("max_iterations: 50", "max_iterations: 3").replace(
-        "simulated_time: 0.1", "simulated_time: 0.5")
+        "simulated_time: 0.1", "simulated_time: 0.5"
+    )
     scene = scene_from(text)
     result = scene.run(tmp_path / "api")
-    assert result.unconverged == {"root": 5}          # every one of the 5 steps
+    assert result.unconverged == {"root": 5}  # every one of the 5 steps
     seen = []
     scene.run(progress=seen.append)
     assert [info.unconverged for info in seen] == [{"root": 1}] * 5
@@ -90,27 +91,49 @@ def test_the_differentiable_form_gives_the_forward_values_and_exact_gradients():
     scene = scene_from(NEWTON)
     forward = scene.program.step(scene.params, scene.state)
     scanned = scene.program.step(scene.params, scene.state, differentiable=True)
-    np.testing.assert_array_equal(np.asarray(forward.fields["x"]),
-                                  np.asarray(scanned.fields["x"]))
+    np.testing.assert_array_equal(np.asarray(forward.fields["x"]), np.asarray(scanned.fields["x"]))
     roll = nj.Rollout(scene, steps=1, observables={"x": "fsum(x)"})
     grad = jax.grad(lambda p: roll(p)["x"][0])(scene.params)["a0"]
     _, a = roots(scene, scene.state)
     np.testing.assert_allclose(float(grad), np.sum(0.5 / np.sqrt(a)), rtol=1e-10)
 
 
-@pytest.mark.parametrize("old, new, message", [
-    ("- newton: x = (x + a/x)/2", "- newton: r = r + 0*x",
-     "inside an iterate block cannot move the particles"),
-    ("until: lte(fmax(abs(x - x_prev)), tol*fmax(x))", "until: lte(abs(x - x_prev), tol)",
-     "must be one value (true or false) for the whole scene"),
-    ("          max_iterations: 50\n", "          max_iterations: 0\n",
-     "max_iterations must be a whole number >= 1"),
-    ("          until: lte(fmax(abs(x - x_prev)), tol*fmax(x))\n", "", "an iterate block needs 'until'"),
-    ("- newton: x = (x + a/x)/2", "- newton: x = (x + a/x)/2 + 0*urand(0, 1)",
-     "cannot draw random numbers"),
-    ("- keep: x_prev = x", "- keep: x_prev = x\n            - iterate: {name: inner, until: 1, "
-     "equations: [{k: x = x}]}", "cannot stand inside another iterate block"),
-])
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        (
+            "- newton: x = (x + a/x)/2",
+            "- newton: r = r + 0*x",
+            "inside an iterate block cannot move the particles",
+        ),
+        (
+            "until: lte(fmax(abs(x - x_prev)), tol*fmax(x))",
+            "until: lte(abs(x - x_prev), tol)",
+            "must be one value (true or false) for the whole scene",
+        ),
+        (
+            "          max_iterations: 50\n",
+            "          max_iterations: 0\n",
+            "max_iterations must be a whole number >= 1",
+        ),
+        (
+            "          until: lte(fmax(abs(x - x_prev)), tol*fmax(x))\n",
+            "",
+            "an iterate block needs 'until'",
+        ),
+        (
+            "- newton: x = (x + a/x)/2",
+            "- newton: x = (x + a/x)/2 + 0*urand(0, 1)",
+            "cannot draw random numbers",
+        ),
+        (
+            "- keep: x_prev = x",
+            "- keep: x_prev = x\n            - iterate: {name: inner, until: 1, "
+            "equations: [{k: x = x}]}",
+            "cannot stand inside another iterate block",
+        ),
+    ],
+)
 def test_bad_iterate_blocks_are_reported(old, new, message):
     text = NEWTON.replace(old, new)
     assert text != NEWTON

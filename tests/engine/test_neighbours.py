@@ -48,8 +48,12 @@ def oracle_pairs(domain: Domain, r, radius, alive=None, with_dist=False):
     n, d = r.shape
     alive = np.ones(n, bool) if alive is None else np.asarray(alive, bool)
     lo, hi, length = map(np.asarray, (domain.lower, domain.upper, domain.length))
-    codes = list(itertools.product(*[(0, -1, 1) if b == "symmetric" else (0,) for b in domain.boundary]))
-    shifts = list(itertools.product(*[(-1, 0, 1) if b == "periodic" else (0,) for b in domain.boundary]))
+    codes = list(
+        itertools.product(*[(0, -1, 1) if b == "symmetric" else (0,) for b in domain.boundary])
+    )
+    shifts = list(
+        itertools.product(*[(-1, 0, 1) if b == "periodic" else (0,) for b in domain.boundary])
+    )
     live = alive[:, None] & alive[None, :]
     out = {}
     for code in codes:
@@ -128,12 +132,35 @@ CONFIGS = {
     "1d-periodic": ((0.0,), (2.0,), ("periodic",), 0.2, 0.05, 40, 0.07),
     "1d-symmetric": ((-1.0,), (1.0,), ("symmetric",), 0.2, 0.05, 40, 0.07),
     "1d-cutoff": ((0.0,), (2.0,), ("cutoff",), 0.2, 0.05, 40, 0.07),
-    "2d-periodic|symmetric": ((-0.5, 0.0), (1.0, 1.2), ("periodic", "symmetric"), 0.2, 0.05, 120, 0.08),
+    "2d-periodic|symmetric": (
+        (-0.5, 0.0),
+        (1.0, 1.2),
+        ("periodic", "symmetric"),
+        0.2,
+        0.05,
+        120,
+        0.08,
+    ),
     "2d-symmetric|cutoff": ((-0.5, 0.0), (1.0, 1.2), ("symmetric", "cutoff"), 0.2, 0.05, 120, 0.08),
     # 0.6 < 3 cells of 0.25: jax-md falls back to all-pairs candidates
-    "2d-allpairs-periodic|symmetric": ((0.0, 0.0), (0.6, 0.6), ("periodic", "symmetric"), 0.2, 0.05, 60, 0.08),
+    "2d-allpairs-periodic|symmetric": (
+        (0.0, 0.0),
+        (0.6, 0.6),
+        ("periodic", "symmetric"),
+        0.2,
+        0.05,
+        60,
+        0.08,
+    ),
     "3d-symmetric|cutoff|periodic": (
-        (0.1, -0.2, 0.0), (1.1, 0.8, 0.9), ("symmetric", "cutoff", "periodic"), 0.22, 0.04, 150, 0.12),
+        (0.1, -0.2, 0.0),
+        (1.1, 0.8, 0.9),
+        ("symmetric", "cutoff", "periodic"),
+        0.22,
+        0.04,
+        150,
+        0.12,
+    ),
     "3d-symmetric": ((0.1, -0.2, 0.0), (1.1, 0.8, 0.9), ("symmetric",) * 3, 0.22, 0.04, 150, 0.12),
 }
 
@@ -220,12 +247,14 @@ def test_ghost_positions_are_mirrors():
     x = r[src[used]]
     wall = np.where(codes < 0, lo, hi)
     mirrored = np.where(codes != 0, 2 * wall - x, x)
-    np.testing.assert_allclose(x_ext[n:n + g][used], mirrored, atol=1e-12)
+    np.testing.assert_allclose(x_ext[n : n + g][used], mirrored, atol=1e-12)
     # Domain.mirror gives the same images, pattern by pattern
     for code in {tuple(int(c) for c in row) for row in codes}:
         sel = np.all(codes == np.asarray(code), axis=1)
         np.testing.assert_allclose(
-            np.asarray(spec.domain.mirror(jnp.asarray(x[sel]), code)), x_ext[n:n + g][used][sel], atol=1e-12
+            np.asarray(spec.domain.mirror(jnp.asarray(x[sel]), code)),
+            x_ext[n : n + g][used][sel],
+            atol=1e-12,
         )
     # each ghost's source is within radius + skin of the walls it is mirrored about
     assert np.all(np.where(codes != 0, np.abs(x - wall) < spec.reach, True))
@@ -322,10 +351,14 @@ def test_gather_applies_mirror_transforms(name):
     np.testing.assert_allclose(got_sp, z * par * scalar[jj])
     np.testing.assert_allclose(got_v, z[..., None] * s * vector[jj])
     np.testing.assert_allclose(got_vp, (z * par)[..., None] * s * vector[jj])
-    np.testing.assert_allclose(got_m, z[..., None, None] * s[..., :, None] * s[..., None, :] * matrix[jj])
+    np.testing.assert_allclose(
+        got_m, z[..., None, None] * s[..., :, None] * s[..., None, :] * matrix[jj]
+    )
     assert np.all(got_m[~valid] == 0) and np.all(got_v[~valid] == 0)
     assert is_ghost.sum() > 0
-    assert np.sum(s[is_ghost] < 0, axis=-1).max() == sum(spec.domain.symmetric_axes)  # corners checked
+    assert np.sum(s[is_ghost] < 0, axis=-1).max() == sum(
+        spec.domain.symmetric_axes
+    )  # corners checked
     # a ghost across the lower wall of a symmetric axis a flips exactly the normal component
     a = spec.domain.symmetric_axes.index(True)
     sel = [
@@ -363,7 +396,9 @@ def test_overflow_of_neighbour_columns_then_reallocate():
 
 def test_overflow_of_ghost_slots_then_reallocate():
     spec = NeighbourSpec(Domain((0.0, 0.0), (1.0, 1.0), ("symmetric", "symmetric")), 0.12, 0.03)
-    cluster = np.stack(np.meshgrid([0.4, 0.5, 0.6], [0.4, 0.5, 0.6], indexing="ij"), -1).reshape(-1, 2)
+    cluster = np.stack(np.meshgrid([0.4, 0.5, 0.6], [0.4, 0.5, 0.6], indexing="ij"), -1).reshape(
+        -1, 2
+    )
     nl = allocate(spec, cluster)
     assert nl.ghost_capacity == 0 and int(nl.ghost_count) == 0
     assert_matches_oracle(spec, nl, cluster)
@@ -447,7 +482,9 @@ def test_wrap_periodic_symmetric_cutoff():
     assert np.all((edge[:, 0] >= 0.0) & (edge[:, 0] < 2.0)) and np.all(edge[:, 1] < 1.0)
     np.testing.assert_array_equal(j[1:, 0], [1, -1])
     np.testing.assert_allclose(edge[:, 0] + 2.0 * j[:, 0], r_edge[:, 0], atol=1e-15)
-    assert BOUNDARY_KINDS.index("cutoff") == 2 and Domain((0,), (1,), (1,)).boundary == ("symmetric",)
+    assert BOUNDARY_KINDS.index("cutoff") == 2 and Domain((0,), (1,), (1,)).boundary == (
+        "symmetric",
+    )
 
 
 # ------------------------------------------------------------------------------------ 6. dtypes
@@ -457,7 +494,9 @@ def test_float32_and_float64_agree(name):
     dx = 0.125
     # lattice commensurate with the box, radius 2.5 dx: no distance within 0.05 dx of the radius
     upper = tuple(lo + dx * np.round((hi - lo) / dx) for lo, hi in zip(lower, upper))
-    spec = NeighbourSpec(Domain(lower, upper, boundary), 2.5 * dx if len(lower) == 2 else 1.5 * dx, 0.3 * dx)
+    spec = NeighbourSpec(
+        Domain(lower, upper, boundary), 2.5 * dx if len(lower) == 2 else 1.5 * dx, 0.3 * dx
+    )
     r = lattice_positions(name, dx=dx, lower=lower, upper=upper)
     sets = {}
     for dtype in (jnp.float64, jnp.float32):  # float32 last: nl below is float32
@@ -500,7 +539,9 @@ def test_pair_geometry_masked_slots_are_safe():
     r_ji, dist, mask = (np.asarray(a) for a in pair_geometry_jit(spec, nl, jnp.asarray(r)))
     assert (~mask).any()
     np.testing.assert_array_equal(dist[~mask], 2 * spec.radius)
-    np.testing.assert_array_equal(r_ji[~mask], np.broadcast_to([2 * spec.radius, 0.0], r_ji[~mask].shape))
+    np.testing.assert_array_equal(
+        r_ji[~mask], np.broadcast_to([2 * spec.radius, 0.0], r_ji[~mask].shape)
+    )
     np.testing.assert_allclose(dist[mask], np.linalg.norm(r_ji[mask], axis=-1), rtol=1e-12)
 
     # the last particle sits exactly on the lower wall of (symmetric) axis 0: its own ghost is a
@@ -521,8 +562,12 @@ def test_pair_geometry_masked_slots_are_safe():
 def test_forced_rebuild_on_100x100_periodic_lattice_finds_28_neighbours_each():
     """A jitted forced rebuild of a 10,000-particle periodic lattice (timed in benchmarks/)."""
     dx = 0.01
-    spec = NeighbourSpec(Domain((0.0, 0.0), (1.0, 1.0), ("periodic", "periodic")), 3.1 * dx, 0.5 * dx)
-    r = jnp.asarray(lattice_positions("2d-periodic|symmetric", dx=dx, lower=(0.0, 0.0), upper=(1.0, 1.0)))
+    spec = NeighbourSpec(
+        Domain((0.0, 0.0), (1.0, 1.0), ("periodic", "periodic")), 3.1 * dx, 0.5 * dx
+    )
+    r = jnp.asarray(
+        lattice_positions("2d-periodic|symmetric", dx=dx, lower=(0.0, 0.0), upper=(1.0, 1.0))
+    )
     assert r.shape == (10000, 2)
     nl = allocate(spec, r)
     stale = dataclasses.replace(nl, reference=nl.reference + spec.skin)  # forces a rebuild
@@ -550,7 +595,9 @@ def test_jaxmd_adaptor_rejects_an_incompatible_partition_module():
         position_buffer: object
         id_buffer: object
 
-    old = types.SimpleNamespace(**{name: getattr(_jaxmd._partition, name) for name in _jaxmd._HELPERS})
+    old = types.SimpleNamespace(
+        **{name: getattr(_jaxmd._partition, name) for name in _jaxmd._HELPERS}
+    )
     old.CellList = OldCellList
     with pytest.raises(ImportError, match="CellList.particle_cell_id"):
         _jaxmd._check(old)

@@ -76,7 +76,8 @@ def living(state, name):
 
 def test_a_sink_removes_exactly_the_particles_its_condition_selects():
     text = RAIN.replace("lt(elem(r,1,0), 6)", "gt(elem(r,0,0), 1.2)").replace(
-        "lt(T, T_emit)", "false")
+        "lt(T, T_emit)", "false"
+    )
     scene = scene_from(text)
     r0 = np.asarray(scene.state.fields["r"])[np.asarray(scene.state.alive)]
     assert len(r0) == 3 and scene.plan.capacity == 11
@@ -100,7 +101,7 @@ def test_an_emitter_adds_its_grid_each_time_its_condition_holds():
         before = int(np.asarray(state.alive).sum())
         template_v = living(state, "v")[0]
         state = step(scene.params, state)
-        emitting = k * 0.1 < 0.45          # T at the start of step k
+        emitting = k * 0.1 < 0.45  # T at the start of step k
         assert int(np.asarray(state.alive).sum()) == before + (2 if emitting else 0)
         assert template_v.tolist() == [0, -1]
         if not emitting:
@@ -135,31 +136,34 @@ def test_neighbour_sums_and_reductions_see_only_the_living():
     # w was computed after this step's fall: the living positions now
     np.testing.assert_allclose(living(state, "w"), brute_shepard(r, 1.5), rtol=1e-12)
     assert float(state.variables["live"]) == len(r)
-    np.testing.assert_allclose(float(state.variables["mean_age"]), living(state, "age").mean(),
-                               rtol=1e-14)
+    np.testing.assert_allclose(
+        float(state.variables["mean_age"]), living(state, "age").mean(), rtol=1e-14
+    )
     counts = [np.asarray(rows)[:, 1] for rows in result.series[-1]][0]
     assert counts[-1] == len(r)
 
 
 def test_a_run_that_outgrows_its_capacity_equals_one_started_with_enough(tmp_path):
-    small = scene_from()                     # default: 3 + 4*2 = 11 slots
+    small = scene_from()  # default: 3 + 4*2 = 11 slots
     assert small.plan.capacity == 11
     grown = small.run(tmp_path / "grown")
     roomy = scene_from(capacity=64).run(tmp_path / "roomy")
-    assert grown.state.alive.shape[0] > 11   # it grew
+    assert grown.state.alive.shape[0] > 11  # it grew
     for name in ("id", "gid", "r", "v", "age", "w"):
-        np.testing.assert_allclose(living(grown.state, name), living(roomy.state, name),
-                                   rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(
+            living(grown.state, name), living(roomy.state, name), rtol=1e-13, atol=1e-13
+        )
     for name in ("live", "mean_age"):
-        np.testing.assert_allclose(float(grown.state.variables[name]),
-                                   float(roomy.state.variables[name]), rtol=1e-14)
+        np.testing.assert_allclose(
+            float(grown.state.variables[name]), float(roomy.state.variables[name]), rtol=1e-14
+        )
     # the output files hold the living particles with their ids, frame by frame
     with h5py.File(tmp_path / "grown" / "scene.h5") as f:
         alive, ids = f["frames/alive"][...], f["frames/fields/id"][...]
         assert alive.shape == ids.shape and alive.shape[1] == grown.state.alive.shape[0]
         live_counts = alive.sum(axis=1)
         assert np.all(ids[alive] >= 0)
-        assert not alive[0, 3:].any()          # frame 0: the 3 initial particles
+        assert not alive[0, 3:].any()  # frame 0: the 3 initial particles
     final = sorted((tmp_path / "grown").glob("step_*.vtk"))[-1]
     mesh = meshio.read(final)
     np.testing.assert_array_equal(np.sort(mesh.point_data["id"]), living(grown.state, "id"))
@@ -180,15 +184,24 @@ def test_sweeps_and_rollouts_name_the_capacity_they_need():
     np.testing.assert_array_equal(np.asarray(out), [5, 7, 9, 11, 13, 13])
 
 
-@pytest.mark.parametrize("old, new, message", [
-    ("grid: {gid: 0, gpos: 0|7", "capacity: 2\n        grid: {gid: 0, gpos: 0|7",
-     "capacity 2 is smaller than the 3 particles"),
-    ("    grid: {gid: 3, gpos: 5|10, gsize: 2|1, gip_dist: 1|1}\n", "",
-     "an emitter needs at least one 'grid' block"),
-    ("      v: 0|-2\n", "      u: 0|-2\n", "unknown key 'u'"),
-    ("      v: 0|-2\n", "      v: 1\n", "'v' is a 2-vector"),
-    ("lt(elem(r,1,0), 6)", "r", "a sink condition must be a scalar per particle"),
-])
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        (
+            "grid: {gid: 0, gpos: 0|7",
+            "capacity: 2\n        grid: {gid: 0, gpos: 0|7",
+            "capacity 2 is smaller than the 3 particles",
+        ),
+        (
+            "    grid: {gid: 3, gpos: 5|10, gsize: 2|1, gip_dist: 1|1}\n",
+            "",
+            "an emitter needs at least one 'grid' block",
+        ),
+        ("      v: 0|-2\n", "      u: 0|-2\n", "unknown key 'u'"),
+        ("      v: 0|-2\n", "      v: 1\n", "'v' is a 2-vector"),
+        ("lt(elem(r,1,0), 6)", "r", "a sink condition must be a scalar per particle"),
+    ],
+)
 def test_bad_population_blocks_are_reported(old, new, message):
     text = RAIN.replace(old, new)
     assert text != RAIN
@@ -210,9 +223,17 @@ def test_plan_and_run_commands_on_a_scene_whose_particles_come_and_go(tmp_path, 
 
 
 def test_float32_runs_come_and_go_like_float64():
-    single = Scene(apply_overrides(case_from_text(
-        RAIN.replace("maximum: 8|8}", "maximum: 8|8, " + BOX)), None), "single",
-        capacity=64).run().state
+    single = (
+        Scene(
+            apply_overrides(
+                case_from_text(RAIN.replace("maximum: 8|8}", "maximum: 8|8, " + BOX)), None
+            ),
+            "single",
+            capacity=64,
+        )
+        .run()
+        .state
+    )
     double = scene_from(capacity=64).run().state
     assert single.fields["r"].dtype == np.float32
     np.testing.assert_array_equal(living(single, "id"), living(double, "id"))

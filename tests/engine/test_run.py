@@ -42,13 +42,18 @@ simulation:
 
 def scene_from(text, **overrides):
     from nauticle_jax.scene import apply_overrides
+
     return Scene(apply_overrides(case_from_text(text), overrides))
 
 
 def frames(path):
     with h5py.File(path / "scene.h5") as f:
-        return {"time": f["frames/time"][...], "step": f["frames/step"][...],
-                "x": f["frames/fields/x"][...], "T": f["frames/variables/T"][...]}
+        return {
+            "time": f["frames/time"][...],
+            "step": f["frames/step"][...],
+            "x": f["frames/fields/x"][...],
+            "T": f["frames/variables/T"][...],
+        }
 
 
 def test_output_times_land_exactly_on_print_interval_multiples(tmp_path):
@@ -66,8 +71,9 @@ def test_output_times_land_exactly_on_print_interval_multiples(tmp_path):
 
 
 def test_variable_dt_frames_land_exactly(tmp_path):
-    text = WALK.replace("      - clock: T = T + dt",
-                        "      - clock: T = T + dt\n      - adapt: dt = 0.02 + 0.01*T")
+    text = WALK.replace(
+        "      - clock: T = T + dt", "      - clock: T = T + dt\n      - adapt: dt = 0.02 + 0.01*T"
+    )
     scene = scene_from(text)
     assert scene.plan.dt_mode == "variable"
     scene.run(tmp_path, vtk=False)
@@ -93,7 +99,7 @@ def test_resume_equals_uninterrupted_run(tmp_path):
     scene_from(WALK).run(part, resume=True)
     a, b = frames(full), frames(part)
     for k in a:
-        np.testing.assert_array_equal(a[k], b[k])          # bit for bit, random draws included
+        np.testing.assert_array_equal(a[k], b[k])  # bit for bit, random draws included
     np.testing.assert_array_equal(np.loadtxt(full / "mean.txt"), np.loadtxt(part / "mean.txt"))
 
 
@@ -118,9 +124,9 @@ def test_scene_without_interactions_builds_no_neighbour_list(monkeypatch):
 
 def test_plan_carries_only_what_is_written():
     scene = nj.load("cases/damped_oscillators.yaml")
-    assert set(scene.state.fields) == {"x", "v", "a", "x_exact"}      # w and r are frozen
+    assert set(scene.state.fields) == {"x", "v", "a", "x_exact"}  # w and r are frozen
     assert scene.program.frozen_names == ("r", "w")
-    assert scene.plan.history == ("v", "x")                          # corrector's operands
+    assert scene.plan.history == ("v", "x")  # corrector's operands
     assert scene.state.key is None and scene.state.alive is None
 
 
@@ -133,7 +139,7 @@ def test_params_are_differentiable_leaves():
         state = jax.lax.fori_loop(0, 100, lambda i, s: scene.step({"k0": k0}, s), state)
         return scene.fields(state, {"k0": k0})["y"][0]
 
-    k = 2 * (1 + 0.5 / 64)          # the first particle sits at r = 1/128
+    k = 2 * (1 + 0.5 / 64)  # the first particle sits at r = 1/128
     g = jax.grad(y_final)(jnp.asarray(2.0))
     # y = (1 - k dt)^n with k = k0 (1 + r): dy/dk0 = -n dt (1 + r) (1 - k dt)^(n-1)
     expected = -100 * 0.01 * (1 + 0.5 / 64) * (1 - k * 0.01) ** 99
@@ -160,9 +166,9 @@ simulation:
 
 def test_constants_split_into_static_parameters_and_derived():
     scene = Scene(case_from_text(STATIC))
-    assert scene.plan.static_constants == ("n",)        # it sets the grid size
+    assert scene.plan.static_constants == ("n",)  # it sets the grid size
     assert scene.plan.param_names == ("k0",)
-    assert scene.plan.derived_constants == ("k1",)      # recomputed from k0 inside the step
+    assert scene.plan.derived_constants == ("k1",)  # recomputed from k0 inside the step
     assert scene.plan.n == 4
     with pytest.raises(nj.StaticParameterError, match="decide shapes"):
         scene.program.constants({"k0": 1.0, "n": 5.0})
@@ -174,8 +180,9 @@ def test_constants_split_into_static_parameters_and_derived():
 def test_hot_start_from_hdf5_continues_the_run(tmp_path):
     first = tmp_path / "first"
     scene_from(WALK, simulated_time="0.5").run(first)
-    hot = WALK.replace("simulation:\n", f"simulation:\n  initial_condition:\n    file: "
-                                        f"{first / 'scene.h5'}\n")
+    hot = WALK.replace(
+        "simulation:\n", f"simulation:\n  initial_condition:\n    file: {first / 'scene.h5'}\n"
+    )
     scene = scene_from(hot)
     assert float(scene.state.time) == pytest.approx(0.5)
     np.testing.assert_array_equal(np.asarray(scene.state.fields["x"]), frames(first)["x"][-1])
@@ -187,11 +194,13 @@ def test_hot_start_from_hdf5_continues_the_run(tmp_path):
 def test_hot_start_from_vtk_restores_particle_fields(tmp_path):
     first = tmp_path / "first"
     scene_from(WALK, simulated_time="0.2").run(first)
-    hot = WALK.replace("simulation:\n", f"simulation:\n  initial_condition:\n    file: "
-                                        f"{first / 'step_0002.vtk'}\n")
+    hot = WALK.replace(
+        "simulation:\n", f"simulation:\n  initial_condition:\n    file: {first / 'step_0002.vtk'}\n"
+    )
     scene = scene_from(hot)
-    np.testing.assert_allclose(np.asarray(scene.state.fields["x"]), frames(first)["x"][-1],
-                               rtol=1e-15)
+    np.testing.assert_allclose(
+        np.asarray(scene.state.fields["x"]), frames(first)["x"][-1], rtol=1e-15
+    )
 
 
 DRIFT = """
@@ -222,19 +231,19 @@ def test_periodic_jump_counts_wraps_and_unwraps_positions():
     scene = scene_from(DRIFT)
     f = scene.fields(scene.run().state)
     r, start = np.asarray(f["r"]), np.asarray(f["start"])
-    assert np.all((r >= 0) & (r < 2))                              # wrapped into the box
-    expected = start + 5 * np.array([1.3, -0.7])                   # 50 steps of 0.1
+    assert np.all((r >= 0) & (r < 2))  # wrapped into the box
+    expected = start + 5 * np.array([1.3, -0.7])  # 50 steps of 0.1
     np.testing.assert_allclose(np.asarray(f["unwrapped"]), expected, atol=1e-12)
-    assert np.abs(np.asarray(f["periodic_jump"])).max() >= 3       # several wraps on x
+    assert np.abs(np.asarray(f["periodic_jump"])).max() >= 3  # several wraps on x
 
 
 def test_runs_with_other_params_reuse_the_program_and_rebuild_the_initial_state():
     scene = nj.load("cases/exponential_decay.yaml")
     first = scene.run()
     traces = scene.program.trace_count
-    second = scene.run(params={"k0": 1.0})            # a Python float: cast, not retraced
+    second = scene.run(params={"k0": 1.0})  # a Python float: cast, not retraced
     assert scene.program.trace_count == traces
     y1, y2 = (np.asarray(scene.fields(r.state)["y"]) for r in (first, second))
-    assert np.all(y2 > y1)                            # slower decay with k0 = 1
+    assert np.all(y2 > y1)  # slower decay with k0 = 1
     other = nj.load("cases/exponential_decay.yaml", overrides={"k0": 1.0}).run()
     np.testing.assert_allclose(y2, np.asarray(other.state.fields["y"]), rtol=1e-14)

@@ -23,14 +23,12 @@ def short_scene():
 def test_vmapped_sweep_equals_runs_one_by_one(short_scene):
     grid = {"K": [3.0, 9.0], "ic": [1, 2]}
     result = nj.sweep(short_scene, grid, outputs=["Rbar", "R", "theta"])
-    for (k, ic), rbar, theta in zip(result.values, result.outputs["Rbar"],
-                                    result.outputs["theta"]):
+    for (k, ic), rbar, theta in zip(result.values, result.outputs["Rbar"], result.outputs["theta"]):
         single = nj.load(SCENE, overrides={**SHORT, "K": k, "ic": ic})
         state = single.run().state
         np.testing.assert_allclose(rbar, float(state.variables["Rbar"]), rtol=1e-12)
-        np.testing.assert_allclose(theta, np.asarray(state.fields["theta"]), rtol=1e-12,
-                                   atol=1e-12)
-    assert result.history["R"].shape == (3, 4)                   # 3 frames x 4 runs
+        np.testing.assert_allclose(theta, np.asarray(state.fields["theta"]), rtol=1e-12, atol=1e-12)
+    assert result.history["R"].shape == (3, 4)  # 3 frames x 4 runs
     assert not result.diverged.any()
 
 
@@ -54,8 +52,9 @@ print(json.dumps({{"sharded": a.outputs["Rbar"].tolist(), "single": b.outputs["R
                   "devices": a.devices}}))
 """
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                         timeout=600)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     data = json.loads(out.stdout.strip().splitlines()[-1])
     assert data["devices"] == 2
@@ -70,9 +69,26 @@ def test_static_constants_cannot_be_swept(short_scene):
 
 
 def test_sweep_command_writes_table_and_plot(tmp_path, capsys):
-    code = main(["sweep", SCENE, "--set", "simulated_time=20", "--set", "print_interval=10",
-                 "--set", "t_avg=10.05", "--param", "K=2:10:3", "--param", "ic=1,2",
-                 "--output", "Rbar", "-o", str(tmp_path)])
+    code = main(
+        [
+            "sweep",
+            SCENE,
+            "--set",
+            "simulated_time=20",
+            "--set",
+            "print_interval=10",
+            "--set",
+            "t_avg=10.05",
+            "--param",
+            "K=2:10:3",
+            "--param",
+            "ic=1,2",
+            "--output",
+            "Rbar",
+            "-o",
+            str(tmp_path),
+        ]
+    )
     assert code == 0
     rows = np.loadtxt(tmp_path / "sweep.csv", delimiter=",", skiprows=1)
     assert rows.shape == (6, 3)

@@ -36,9 +36,9 @@ from nauticle_jax.scene import Scene
 
 N_SIDE = 12
 DX = 1 / 12
-R1, R2 = 1.4 * DX, 2.5 * DX          # the SFL constants below compute these same floats
-INCLUSIVE = 1e-6                     # kuramoto counts neighbours up to R + 1e-6
-SELF = 1e-6                          # pairs closer than this are the particle itself
+R1, R2 = 1.4 * DX, 2.5 * DX  # the SFL constants below compute these same floats
+INCLUSIVE = 1e-6  # kuramoto counts neighbours up to R + 1e-6
+SELF = 1e-6  # pairs closer than this are the particle itself
 TOL = 1e-12
 
 SCENE = """
@@ -114,13 +114,13 @@ def brute_force(x, f, boundary, r_small, r_large):
     """Every field of the scene, from all (i, j) pairs; the radii are arguments so that the
     same oracle with them swapped shows what a wrong radius would give."""
     pos, src = images(x, boundary)
-    r_ji = pos[None, :, :] - x[:, None, :]                      # (N, M, 2)
+    r_ji = pos[None, :, :] - x[:, None, :]  # (N, M, 2)
     if boundary == "periodic":
-        r_ji -= np.round(r_ji)                                  # unit box: minimum image
+        r_ji -= np.round(r_ji)  # unit box: minimum image
     d = np.linalg.norm(r_ji, axis=-1)
     safe = np.where(d > SELF, d, 1.0)
     m, rho, theta = f["m"], f["rho"], f["theta"]
-    V_j = (m / rho)[src][None, :]                               # m_j / rho_j per pair
+    V_j = (m / rho)[src][None, :]  # m_j / rho_j per pair
 
     def near(R):
         return (d > SELF) & (d < R)
@@ -154,8 +154,11 @@ def particles():
     rng = np.random.default_rng(2024)
     x = jittered(rng)
     n = len(x)
-    fields = {"m": rng.uniform(0.5, 1.5, n) * DX**2, "rho": rng.uniform(0.8, 1.2, n),
-              "theta": rng.uniform(0.0, 2 * np.pi, n)}
+    fields = {
+        "m": rng.uniform(0.5, 1.5, n) * DX**2,
+        "rho": rng.uniform(0.8, 1.2, n),
+        "theta": rng.uniform(0.0, 2 * np.pi, n),
+    }
     return x, fields
 
 
@@ -171,19 +174,24 @@ def stepped(folder, x, fields, boundary):
     return scene, state, got
 
 
-CASES = {"periodic": ("periodic", True), "symmetric": ("symmetric", True),
-         "cutoff": ("cutoff", True), "symmetric-gather": ("symmetric", False)}
+CASES = {
+    "periodic": ("periodic", True),
+    "symmetric": ("symmetric", True),
+    "cutoff": ("cutoff", True),
+    "symmetric-gather": ("symmetric", False),
+}
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_two_radii_match_brute_force(case, particles, tmp_path, monkeypatch):
     boundary, dense = CASES[case]
-    if not dense:   # no (N, N+G+1) matrix: weighted sums gather over the (N, K) list
+    if not dense:  # no (N, N+G+1) matrix: weighted sums gather over the (N, K) list
         monkeypatch.setattr(interactions, "DENSE_RATIO", 0.0)
-    built = []      # the dense matrices traced (one per kernel entry of a weighted sum)
+    built = []  # the dense matrices traced (one per kernel entry of a weighted sum)
     dense_weights = interactions.nb.dense_weights
-    monkeypatch.setattr(interactions.nb, "dense_weights",
-                        lambda *a: built.append(1) or dense_weights(*a))
+    monkeypatch.setattr(
+        interactions.nb, "dense_weights", lambda *a: built.append(1) or dense_weights(*a)
+    )
     x, fields = particles
     scene, state, got = stepped(tmp_path, x, fields, boundary)
 
@@ -205,7 +213,7 @@ def test_two_radii_match_brute_force(case, particles, tmp_path, monkeypatch):
 
     want = brute_force(x, fields, boundary, R1, R2)
     swapped = brute_force(x, fields, boundary, R2, R1)
-    sharp = brute_force(x, fields, boundary, R1 - INCLUSIVE, R2)   # kuramoto not inclusive
+    sharp = brute_force(x, fields, boundary, R1 - INCLUSIVE, R2)  # kuramoto not inclusive
     for name, ref in want.items():
         scale = np.max(np.abs(ref))
         assert got[name].shape == ref.shape, name

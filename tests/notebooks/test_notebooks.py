@@ -22,10 +22,21 @@ TIMEOUT_S = 600
 @pytest.mark.slow
 @pytest.mark.parametrize("notebook", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs_in_quick_mode(notebook, tmp_path):
-    env = dict(os.environ, NAUTICLE_NOTEBOOK_QUICK="1", NAUTICLE_NOTEBOOK_OUTPUT=str(tmp_path),
-               MPLBACKEND="Agg")
-    out = subprocess.run([sys.executable, str(notebook.relative_to(ROOT))], cwd=ROOT, env=env,
-                         capture_output=True, text=True, timeout=TIMEOUT_S)
+    env = dict(
+        os.environ,
+        NAUTICLE_NOTEBOOK_QUICK="1",
+        NAUTICLE_NOTEBOOK_OUTPUT=str(tmp_path),
+        MPLBACKEND="Agg",
+    )
+    out = subprocess.run(
+        [sys.executable, str(notebook.relative_to(ROOT))],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
     assert out.returncode == 0, (
         f"{notebook.name} exited with {out.returncode}\n--- stdout (tail) ---\n"
-        f"{out.stdout[-3000:]}\n--- stderr (tail) ---\n{out.stderr[-6000:]}")
+        f"{out.stdout[-3000:]}\n--- stderr (tail) ---\n{out.stderr[-6000:]}"
+    )

@@ -36,6 +36,7 @@ def _interior_points(k, R, n=41):
 
 # 1. Normalisation ----------------------------------------------------------------------
 
+
 @all_kernels
 @pytest.mark.parametrize("R", [0.37, 2.5])
 def test_normalisation(k, R):
@@ -43,7 +44,8 @@ def test_normalisation(k, R):
     # 1-D: integral over [-R, R] = 2 * integral over [0, R] (W is a function of |x|).
     cuts = [0.0, *(b * R for b in BREAKS.get(k.family, ())), R]
     total = sum(
-        _gauss_legendre(lambda r: measure(r) * k.value(r, R), a, b) for a, b in zip(cuts[:-1], cuts[1:])
+        _gauss_legendre(lambda r: measure(r) * k.value(r, R), a, b)
+        for a, b in zip(cuts[:-1], cuts[1:])
     )
     assert total == pytest.approx(1.0, abs=1e-8)
 
@@ -61,10 +63,11 @@ def test_gaussian_normalisation_closed_form():
         C = float(kernel_by_name(f"We210{dim}0").value(0.0, R))
         assert C * integral == pytest.approx(1.0, rel=1e-14)
         w = float(kernel_by_name(f"We210{dim}0").value(0.4, R))
-        assert w == pytest.approx(C * math.exp(-(0.4 / s) ** 2), rel=1e-14)
+        assert w == pytest.approx(C * math.exp(-((0.4 / s) ** 2)), rel=1e-14)
 
 
 # 2. Analytic derivative vs autodiff ----------------------------------------------------
+
 
 @all_kernels
 @pytest.mark.parametrize("R", [0.5, 3.0])
@@ -81,6 +84,7 @@ def test_derivative_matches_grad(k, R):
 
 
 # 3. Support, r = 0, continuity ---------------------------------------------------------
+
 
 @all_kernels
 def test_zero_at_and_beyond_support(k):
@@ -99,25 +103,30 @@ def test_zero_at_and_beyond_support(k):
 def closed_form(family, dim, r, R):
     """W(r, R) for r < R from the textbook formulas (table of operators/kernels.py)."""
     pi, h = math.pi, R / 2
-    if family == "tophat":                      # 1 / volume of the support
+    if family == "tophat":  # 1 / volume of the support
         return {1: 1 / (2 * R), 2: 1 / (pi * R**2), 3: 3 / (4 * pi * R**3)}[dim]
     if family == "linear":
         return {1: 1 / R, 2: 3 / (pi * R**2), 3: 3 / (pi * R**3)}[dim] * (1 - r / R)
-    if family == "gaussian":                    # truncated at 3 sigma, integral 1
+    if family == "gaussian":  # truncated at 3 sigma, integral 1
         s = R / 3
-        mass = {1: math.sqrt(pi) * s * math.erf(3), 2: pi * s**2 * (1 - math.exp(-9)),
-                3: pi**1.5 * s**3 * (math.erf(3) - 6 / math.sqrt(pi) * math.exp(-9))}[dim]
+        mass = {
+            1: math.sqrt(pi) * s * math.erf(3),
+            2: pi * s**2 * (1 - math.exp(-9)),
+            3: pi**1.5 * s**3 * (math.erf(3) - 6 / math.sqrt(pi) * math.exp(-9)),
+        }[dim]
         return math.exp(-((r / s) ** 2)) / mass
     q = r / h
-    if family == "quadratic":                   # Johnson et al., expanded form
+    if family == "quadratic":  # Johnson et al., expanded form
         return {1: 1 / h, 2: 2 / (pi * h**2), 3: 5 / (4 * pi * h**3)}[dim] * (
-            3 / 16 * q**2 - 3 / 4 * q + 3 / 4)
-    if family == "cubic":                       # M4 spline
+            3 / 16 * q**2 - 3 / 4 * q + 3 / 4
+        )
+    if family == "cubic":  # M4 spline
         f = 1 - 1.5 * q**2 + 0.75 * q**3 if q < 1 else 0.25 * (2 - q) ** 3
         return {1: 2 / (3 * h), 2: 10 / (7 * pi * h**2), 3: 1 / (pi * h**3)}[dim] * f
-    if family == "wendland":                    # Wendland C2
+    if family == "wendland":  # Wendland C2
         return {1: 3 / (4 * h), 2: 7 / (4 * pi * h**2), 3: 21 / (16 * pi * h**3)}[dim] * (
-            (1 - q / 2) ** 4 * (2 * q + 1))
+            (1 - q / 2) ** 4 * (2 * q + 1)
+        )
     raise KeyError(family)
 
 
@@ -163,6 +172,7 @@ def test_cubic_continuity_at_join(k):
 
 # 4. dtypes -----------------------------------------------------------------------------
 
+
 @all_kernels
 def test_float32_preserved_and_accurate(k):
     R64 = 1.7
@@ -195,11 +205,14 @@ def test_broadcasting_and_vmap(k):
 
 # 5. Scaling ----------------------------------------------------------------------------
 
+
 @all_kernels
 @pytest.mark.parametrize("R", [0.2, 1.0, 4.5])
 def test_scaling_with_radius(k, R):
     x = jnp.linspace(0.0, 1.3, 53)  # r / R, including outside the support
-    np.testing.assert_allclose(k.value(x * R, R), R ** (-k.dim) * k.value(x, 1.0), rtol=1e-13, atol=0)
+    np.testing.assert_allclose(
+        k.value(x * R, R), R ** (-k.dim) * k.value(x, 1.0), rtol=1e-13, atol=0
+    )
     np.testing.assert_allclose(
         k.derivative(x * R, R), R ** (-k.dim - 1) * k.derivative(x, 1.0), rtol=1e-13, atol=0
     )
@@ -208,12 +221,24 @@ def test_scaling_with_radius(k, R):
 # 6. Id / name table --------------------------------------------------------------------
 
 EXPECTED = [
-    ("Wp01110", 0), ("Wp01120", 1), ("Wp01130", 2),
-    ("Wp11110", 3), ("Wp11120", 4), ("Wp11130", 5),
-    ("Wp22210", 6), ("Wp22220", 7), ("Wp22230", 8),
-    ("Wp32210", 9), ("Wp32220", 10), ("Wp32230", 11),
-    ("Wp52210", 12), ("Wp52220", 13), ("Wp52230", 14),
-    ("We21010", 15), ("We21020", 16), ("We21030", 17),
+    ("Wp01110", 0),
+    ("Wp01120", 1),
+    ("Wp01130", 2),
+    ("Wp11110", 3),
+    ("Wp11120", 4),
+    ("Wp11130", 5),
+    ("Wp22210", 6),
+    ("Wp22220", 7),
+    ("Wp22230", 8),
+    ("Wp32210", 9),
+    ("Wp32220", 10),
+    ("Wp32230", 11),
+    ("Wp52210", 12),
+    ("Wp52220", 13),
+    ("Wp52230", 14),
+    ("We21010", 15),
+    ("We21020", 16),
+    ("We21030", 17),
 ]
 
 
@@ -246,6 +271,7 @@ def test_kernel_by_name_errors(bad):
 
 
 # 7. Gradient w.r.t. the radius ---------------------------------------------------------
+
 
 @all_kernels
 def test_grad_wrt_radius(k):

@@ -19,7 +19,7 @@ from nauticle_jax.scene import Scene
 from operators import REGISTRY
 from operators.kernels import kernel_by_name
 
-INCLUSIVE = 1e-6   # neighbours count up to R + 1e-6, the kernel is evaluated there too
+INCLUSIVE = 1e-6  # neighbours count up to R + 1e-6, the kernel is evaluated there too
 TOL = 1e-12
 
 
@@ -40,8 +40,7 @@ def lattice(n_side, dim):
 LAYOUTS = {
     "periodic-2d-jittered": (lambda rng: jittered(12, rng), "periodic", "Wp11120", 0.23, 0.25),
     "cutoff-2d-jittered": (lambda rng: jittered(12, rng), "cutoff", "Wp52220", 0.2, 0.25),
-    "symmetric-2d-jittered": (lambda rng: jittered(12, rng), "symmetric", "Wp32220", 0.24,
-                              0.25),
+    "symmetric-2d-jittered": (lambda rng: jittered(12, rng), "symmetric", "Wp32220", 0.24, 0.25),
     "cutoff-2d-lattice": (lambda rng: lattice(10, 2), "cutoff", "Wp01120", 0.1, 0.1),
     # spacing R/2: a wall particle's neighbour's mirror image is exactly R away from it
     "symmetric-2d-lattice": (lambda rng: lattice(20, 2), "symmetric", "Wp01120", 0.1, 0.1),
@@ -115,27 +114,25 @@ def test_kuramoto_matches_brute_force(layout, tmp_path):
     x = points(rng)
     theta = rng.uniform(0.0, 2 * np.pi, len(x))
     scene = scene_for(tmp_path, x, theta, boundary, kernel, radius, cell)
-    got = np.asarray(scene.evaluate_global(f"kuramoto(theta, {radius}, {kernel})",
-                                           scene.state))
+    got = np.asarray(scene.evaluate_global(f"kuramoto(theta, {radius}, {kernel})", scene.state))
     want, weight = reference(x, theta, boundary, kernel, radius)
     assert got.shape == want.shape
-    assert np.max(np.abs(want)) > 0.1 * np.max(weight)   # random phases: far from a zero sum
+    assert np.max(np.abs(want)) > 0.1 * np.max(weight)  # random phases: far from a zero sum
     np.testing.assert_allclose(got, want, rtol=TOL, atol=TOL * np.max(weight))
 
 
 def test_every_interaction_law_has_an_oracle():
-    assert {n for n, s in REGISTRY.functions.items() if s.category == "interaction"} == \
-        {"kuramoto"}
+    assert {n for n, s in REGISTRY.functions.items() if s.category == "interaction"} == {"kuramoto"}
 
 
 def test_lattice_neighbours_at_the_radius_count():
     """The oracle's tophat weights count the lattice neighbours at exactly d = R."""
     reach = 0.1 + INCLUSIVE
-    x = lattice(10, 2)                          # spacing R: itself and 4 axis neighbours
+    x = lattice(10, 2)  # spacing R: itself and 4 axis neighbours
     _, weight = reference(x, np.zeros(len(x)), "cutoff", "Wp01120", 0.1)
     counts = np.rint(weight * np.pi * reach**2).astype(int)
     inner = np.all((x > 0.1) & (x < 0.9), axis=1)
     assert np.all(counts[inner] == 5) and np.all(counts[~inner] < 5)
-    x = lattice(20, 2)                          # spacing R/2: 13, walls filled by mirror images
+    x = lattice(20, 2)  # spacing R/2: 13, walls filled by mirror images
     _, weight = reference(x, np.zeros(len(x)), "symmetric", "Wp01120", 0.1)
     assert np.all(np.rint(weight * np.pi * reach**2) == 13)

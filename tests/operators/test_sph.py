@@ -16,8 +16,15 @@ from nauticle_jax.scene import Scene
 from operators.kernels import kernel_by_name
 
 
-def lattice_scene(n, boundary="cutoff|cutoff", ratio=3.1, fields=(), kernel="Wp52220",
-                  precision="double", extra_constants=()):
+def lattice_scene(
+    n,
+    boundary="cutoff|cutoff",
+    ratio=3.1,
+    fields=(),
+    kernel="Wp52220",
+    precision="double",
+    extra_constants=(),
+):
     """A 2-D n x n lattice on the unit square with radius ratio*dx; fields as (name, expr)."""
     fields = "\n".join(f"        - {name}: {expr}" for name, expr in fields)
     consts = "\n".join(f"        - {name}: {expr}" for name, expr in extra_constants)
@@ -77,37 +84,52 @@ def lattice_moment(kernel, ratio):
 def test_difference_forms_vanish_on_constants_and_plain_forms_do_not(kernel):
     s = lattice_scene(24, kernel=kernel, fields=[("c", "3"), ("u", "2|-1")])
     inner = interior(s, 0.2)
-    for expr in (f"sph_G00(c, m, rho, {kernel}, R)", f"sph_G01(c, m, rho, {kernel}, R)",
-                 f"sph_D00(u, m, rho, {kernel}, R)", f"sph_L0(c, m, rho, {kernel}, R)",
-                 f"sph_L0(u, m, rho, {kernel}, R)", f"sph_X(u, m, rho, {kernel}, R)"):
+    for expr in (
+        f"sph_G00(c, m, rho, {kernel}, R)",
+        f"sph_G01(c, m, rho, {kernel}, R)",
+        f"sph_D00(u, m, rho, {kernel}, R)",
+        f"sph_L0(c, m, rho, {kernel}, R)",
+        f"sph_L0(u, m, rho, {kernel}, R)",
+        f"sph_X(u, m, rho, {kernel}, R)",
+    ):
         assert np.max(np.abs(evaluate(s, expr))) < 1e-12, expr
     # the plain form sees the cut-off free surface at the edges
     edge = evaluate(s, f"sph_G(c, m, rho, {kernel}, R)")
     assert np.max(np.abs(edge[~inner])) > 1.0
-    assert np.max(np.abs(edge[inner])) < 1e-10           # symmetric lattice: odd sums cancel
+    assert np.max(np.abs(edge[inner])) < 1e-10  # symmetric lattice: odd sums cancel
 
 
-@pytest.mark.parametrize("kernel,ratio", [("Wp52220", 3.1), ("Wp52220", 2.17),
-                                          ("Wp32220", 3.1), ("Wp22220", 4.0)])
+@pytest.mark.parametrize(
+    "kernel,ratio", [("Wp52220", 3.1), ("Wp52220", 2.17), ("Wp32220", 3.1), ("Wp22220", 4.0)]
+)
 def test_linear_fields_are_reproduced_up_to_the_lattice_moment(kernel, ratio):
-    s = lattice_scene(32, kernel=kernel, ratio=ratio,
-                      fields=[("f", "2*x - 3*y + 1"), ("u", "x + 2*y|3*x - y")])
+    s = lattice_scene(
+        32, kernel=kernel, ratio=ratio, fields=[("f", "2*x - 3*y + 1"), ("u", "x + 2*y|3*x - y")]
+    )
     inner = interior(s, ratio / 32 + 1e-9)
     c, partition = lattice_moment(kernel, ratio)
     g = evaluate(s, f"sph_G00(f, m, rho, {kernel}, R)")[inner]
     np.testing.assert_allclose(g, np.broadcast_to(c * np.array([2.0, -3.0]), g.shape), atol=1e-11)
-    grad_u = evaluate(s, f"sph_G00(u, m, rho, {kernel}, R)")[inner]       # G[a][b] = du_a/dx_b
-    np.testing.assert_allclose(grad_u, np.broadcast_to(c * np.array([[1.0, 2.0], [3.0, -1.0]]),
-                                                       grad_u.shape), atol=1e-11)
+    grad_u = evaluate(s, f"sph_G00(u, m, rho, {kernel}, R)")[inner]  # G[a][b] = du_a/dx_b
+    np.testing.assert_allclose(
+        grad_u, np.broadcast_to(c * np.array([[1.0, 2.0], [3.0, -1.0]]), grad_u.shape), atol=1e-11
+    )
     div_u = evaluate(s, f"sph_D00(u, m, rho, {kernel}, R)")[inner]
-    np.testing.assert_allclose(div_u, c * 0.0, atol=1e-11)                # div = 1 - 1 = 0
+    np.testing.assert_allclose(div_u, c * 0.0, atol=1e-11)  # div = 1 - 1 = 0
     g01 = evaluate(s, f"sph_G01(f, m, rho, {kernel}, R)")[inner]
-    np.testing.assert_allclose(g01, g, atol=1e-11)                        # rho = 1: same form
+    np.testing.assert_allclose(g01, g, atol=1e-11)  # rho = 1: same form
     shepard = evaluate(s, f"sph_S(1, m, rho, {kernel}, R)")[inner]
     np.testing.assert_allclose(shepard, partition, rtol=1e-12)
     # the quadrature accuracy of the moment itself (3.1 dx: a few 1e-3; 2.17 dx: 2.3 %)
-    assert abs(c - 1) < {("Wp52220", 3.1): 3e-3, ("Wp52220", 2.17): 2.5e-2,
-                         ("Wp32220", 3.1): 1e-3, ("Wp22220", 4.0): 2e-2}[(kernel, ratio)]
+    assert (
+        abs(c - 1)
+        < {
+            ("Wp52220", 3.1): 3e-3,
+            ("Wp52220", 2.17): 2.5e-2,
+            ("Wp32220", 3.1): 1e-3,
+            ("Wp22220", 4.0): 2e-2,
+        }[(kernel, ratio)]
+    )
 
 
 def test_laplacian_of_a_quadratic():
@@ -119,7 +141,7 @@ def test_laplacian_of_a_quadratic():
     np.testing.assert_allclose(lap, 4 * c, rtol=1e-11)
     lapw = evaluate(s, "sph_L0(w, m, rho, Wp52220, R)")[inner]
     np.testing.assert_allclose(lapw, np.broadcast_to([2 * c, 0.0], lapw.shape), atol=1e-10)
-    coef = evaluate(s, "sph_L1(3, q, m, rho, Wp52220, R)")[inner]         # div(3 grad q) = 12
+    coef = evaluate(s, "sph_L1(3, q, m, rho, Wp52220, R)")[inner]  # div(3 grad q) = 12
     np.testing.assert_allclose(coef, 12 * c, rtol=1e-11)
 
 
@@ -132,29 +154,43 @@ def test_operators_converge_with_resolution_on_a_periodic_field():
     ns = [16, 32, 64]
     k = 2 * np.pi
     for n in ns:
-        s = lattice_scene(n, boundary="periodic|periodic", kernel="Wp32220",
-                          fields=[("f", "sin(2*pi*x)*sin(2*pi*y)"),
-                                  ("u", "sin(2*pi*x)*cos(2*pi*y)|-cos(2*pi*x)*sin(2*pi*y)")])
+        s = lattice_scene(
+            n,
+            boundary="periodic|periodic",
+            kernel="Wp32220",
+            fields=[
+                ("f", "sin(2*pi*x)*sin(2*pi*y)"),
+                ("u", "sin(2*pi*x)*cos(2*pi*y)|-cos(2*pi*x)*sin(2*pi*y)"),
+            ],
+        )
         f = s.fields(s.state)
         x, y = np.asarray(f["x"]), np.asarray(f["y"])
         grad = evaluate(s, "sph_G00(f, m, rho, Wp32220, R)")
         exact = np.stack([k * np.cos(k * x) * np.sin(k * y), k * np.sin(k * x) * np.cos(k * y)], 1)
         errors["grad"].append(np.max(np.abs(grad - exact)) / k)
-        div = evaluate(s, "sph_D00(u, m, rho, Wp32220, R)")               # divergence-free
+        div = evaluate(s, "sph_D00(u, m, rho, Wp32220, R)")  # divergence-free
         errors["div"].append(np.max(np.abs(div)) / k + 1e-300)
         lap = evaluate(s, "sph_L0(f, m, rho, Wp32220, R)")
-        errors["lap"].append(np.max(np.abs(lap + 2 * k**2 * np.sin(k * x) * np.sin(k * y)))
-                             / (2 * k**2))
+        errors["lap"].append(
+            np.max(np.abs(lap + 2 * k**2 * np.sin(k * x) * np.sin(k * y))) / (2 * k**2)
+        )
     hs = [1 / n for n in ns]
     assert 1.8 < fitted_order(hs, errors["grad"]) < 2.2
     assert 1.8 < fitted_order(hs, errors["lap"]) < 2.2
-    assert max(errors["div"]) < 1e-12        # the Taylor-Green field's divergence cancels
+    assert max(errors["div"]) < 1e-12  # the Taylor-Green field's divergence cancels
 
 
 def test_pressure_forces_conserve_momentum_to_round_off():
-    s = lattice_scene(20, boundary="periodic|periodic",
-                      fields=[("p", "1000 + 50*rand(-1, 1)"), ("rho2", "1000 + 10*rand(-1,1)"),
-                              ("h", "R*(1 + 0.1*rand(-1, 1))"), ("mass", "m0*rho2")])
+    s = lattice_scene(
+        20,
+        boundary="periodic|periodic",
+        fields=[
+            ("p", "1000 + 50*rand(-1, 1)"),
+            ("rho2", "1000 + 10*rand(-1,1)"),
+            ("h", "R*(1 + 0.1*rand(-1, 1))"),
+            ("mass", "m0*rho2"),
+        ],
+    )
     # a random pressure, density and smoothing length break every lattice symmetry; the
     # force on i is -m_i/rho_i grad p_i with the symmetric gradient, antisymmetric in (i, j)
     forces = evaluate(s, "-mass/rho2*sph_G11(p, mass, rho2, Wp52220, h)")

@@ -27,31 +27,47 @@ def setup(tmp_path_factory):
     x = (x + rng.uniform(-0.3, 0.3, x.shape) / N_SIDE) % 1.0
     n = len(x)
     data = {
-        "s": rng.uniform(-1, 1, (n, 1)), "u": rng.uniform(-1, 1, (n, 2)),
-        "M": rng.uniform(-1, 1, (n, 4)), "m": rng.uniform(0.5, 1.5, (n, 1)),
-        "rho": rng.uniform(0.8, 1.2, (n, 1)), "h": rng.uniform(0.18, 0.22, (n, 1)),
-        "B": rng.uniform(0.05, 0.15, (n, 1)), "sp": rng.uniform(0.1, 1.0, (n, 1)),
+        "s": rng.uniform(-1, 1, (n, 1)),
+        "u": rng.uniform(-1, 1, (n, 2)),
+        "M": rng.uniform(-1, 1, (n, 4)),
+        "m": rng.uniform(0.5, 1.5, (n, 1)),
+        "rho": rng.uniform(0.8, 1.2, (n, 1)),
+        "h": rng.uniform(0.18, 0.22, (n, 1)),
+        "B": rng.uniform(0.05, 0.15, (n, 1)),
+        "sp": rng.uniform(0.1, 1.0, (n, 1)),
     }
     np.savetxt(folder / "points.txt", x)
-    shapes = {"s": "0", "u": "0|0", "M": "0;0|0;0", "m": "0", "rho": "0", "h": "0", "B": "0",
-              "sp": "0"}
+    shapes = {
+        "s": "0",
+        "u": "0|0",
+        "M": "0;0|0;0",
+        "m": "0",
+        "rho": "0",
+        "h": "0",
+        "B": "0",
+        "sp": "0",
+    }
     lines = []
     for name, values in data.items():
         np.savetxt(folder / f"{name}.txt", values)
         lines.append(f"        - {name}: {shapes[name]}\n          file: {name}.txt")
-    text = f"""
+    text = (
+        """
 simulation:
   case:
     workspace:
       particle_system:
-        domain: {{cell_size: 0.25|0.25, minimum: 0|0, maximum: 4|4, boundary: periodic|periodic}}
-        grid: {{file: points.txt}}
+        domain: {cell_size: 0.25|0.25, minimum: 0|0, maximum: 4|4, boundary: periodic|periodic}
+        grid: {file: points.txt}
       fields:
-""" + "\n".join(lines) + f"""
+"""
+        + "\n".join(lines)
+        + f"""
         - out: 0
     equations:
       - use: out = sph_S(1, m, rho, {KERNEL}, h)
 """
+    )
     scene = Scene(case_from_text(text, file=folder / "scene.yaml"))
     values = {k: (v[:, 0] if v.shape[1] == 1 else v) for k, v in data.items()}
     values["M"] = data["M"].reshape(n, 2, 2)
@@ -74,12 +90,18 @@ def pairs(x, h):
 def reference(name, x, f):
     """The operator `name` applied to the oracle fields, from the formulas of features §1.9."""
     k = kernel_by_name(KERNEL)
-    W = lambda d, R: float(k.value(np.asarray(d), np.asarray(R)))
-    dW = lambda d, R: float(k.derivative(np.asarray(d), np.asarray(R)))
+
+    def W(d, R):
+        return float(k.value(np.asarray(d), np.asarray(R)))
+
+    def dW(d, R):
+        return float(k.derivative(np.asarray(d), np.asarray(R)))
+
     s, u, M, m, rho, B, sp = (f[n] for n in ("s", "u", "M", "m", "rho", "B", "sp"))
     n = len(x)
-    A = {"sph_L0": u, "sph_L2": u, "sph_L1": s, "sph_X": u, "sph_S": s, "sph_I": u,
-         "sph_T": s}.get(name)
+    A = {"sph_L0": u, "sph_L2": u, "sph_L1": s, "sph_X": u, "sph_S": s, "sph_I": u, "sph_T": s}.get(
+        name
+    )
     out = None
     for i, j, r, d, hij in pairs(x, f["h"]):
         Fp = dW(d, hij) / d
@@ -98,8 +120,11 @@ def reference(name, x, f):
                 X, w = a_i / rho[i] ** 2 + a_j / rho[j] ** 2, m[j] * rho[i]
             else:
                 X, w = a_j, Vj
-            term = -(np.outer(X, r) if np.ndim(X) else X * r) * w * Fp if name.startswith(
-                "sph_G") else -(X @ r) * w * Fp
+            term = (
+                -(np.outer(X, r) if np.ndim(X) else X * r) * w * Fp
+                if name.startswith("sph_G")
+                else -(X @ r) * w * Fp
+            )
         elif name in ("sph_S", "sph_X"):
             term = (A[j] if name == "sph_S" else A[j] - A[i]) * Vj * W(d, hij)
         elif name == "sph_I":
@@ -140,13 +165,17 @@ def reference(name, x, f):
 
 
 EXPRESSIONS = {
-    "sph_S": "sph_S(s, m, rho, K, h)", "sph_X": "sph_X(u, m, rho, K, h)",
+    "sph_S": "sph_S(s, m, rho, K, h)",
+    "sph_X": "sph_X(u, m, rho, K, h)",
     "sph_I": "sph_I(u, m, rho, K, h)",
     **{g: f"{g}(s, m, rho, K, h)" for g in ("sph_G00", "sph_G01", "sph_G10", "sph_G11", "sph_G")},
     **{d: f"{d}(u, m, rho, K, h)" for d in ("sph_D00", "sph_D01", "sph_D10", "sph_D11", "sph_D")},
-    "sph_L0": "sph_L0(u, m, rho, K, h)", "sph_L1": "sph_L1(B, s, m, rho, K, h)",
-    "sph_L2": "sph_L2(u, m, rho, K, h)", "sph_T": "sph_T(B, s, m, rho, K, h)",
-    "sph_A": "sph_A(u, m, rho, K, h)", "sph_A0": "sph_A0(u, m, rho, K, h)",
+    "sph_L0": "sph_L0(u, m, rho, K, h)",
+    "sph_L1": "sph_L1(B, s, m, rho, K, h)",
+    "sph_L2": "sph_L2(u, m, rho, K, h)",
+    "sph_T": "sph_T(B, s, m, rho, K, h)",
+    "sph_A": "sph_A(u, m, rho, K, h)",
+    "sph_A0": "sph_A0(u, m, rho, K, h)",
     "sph_A1": "sph_A1(sp, u, m, rho, K, h)",
 }
 

@@ -11,7 +11,6 @@
 
 import math
 
-import numpy as np
 import pytest
 
 import nauticle_jax as nj
@@ -19,9 +18,11 @@ import nauticle_jax as nj
 
 def locked_branch(K, gamma=1.0):
     """R on the fully locked branch of the uniform-frequency Kuramoto model (bisection)."""
+
     def f(R):
         u = gamma / (K * R)
         return R - (math.asin(u) + u * math.sqrt(1 - u * u)) / (2 * u)
+
     lo, hi = gamma / K * (1 + 1e-12), 1.0
     for _ in range(200):
         mid = 0.5 * (lo + hi)
@@ -42,10 +43,10 @@ def test_mean_field_transition_at_4_gamma_over_pi_to_pi_over_4():
     ks = [1.2, 1.26, 1.29, 1.35, 1.5, 2.0]
     result = nj.sweep(scene, {"K": ks}, outputs=["Rbar"])
     rbar = dict(zip(ks, result.outputs["Rbar"]))
-    k_c = 4 / math.pi                                            # 1.2732
-    assert rbar[1.2] < 0.05 and rbar[1.26] < 0.05                # incoherent below K_c
-    assert rbar[1.29] > 0.7                                      # jumped just above K_c
-    for k in (1.35, 1.5, 2.0):                                   # the locked branch
+    k_c = 4 / math.pi  # 1.2732
+    assert rbar[1.2] < 0.05 and rbar[1.26] < 0.05  # incoherent below K_c
+    assert rbar[1.29] > 0.7  # jumped just above K_c
+    for k in (1.35, 1.5, 2.0):  # the locked branch
         assert rbar[k] == pytest.approx(locked_branch(k), abs=5e-3)
     assert 1.26 < k_c < 1.29
 
@@ -55,7 +56,7 @@ def test_inertia_gives_hysteresis_inside_the_window_only():
     scene = nj.load("cases/kuramoto_q046.yaml")
     result = nj.sweep(scene, {"K": [2.0, 12.0, 24.0], "ic": [1, 2]}, outputs=["Rbar"])
     rbar = {tuple(v): r for v, r in zip(result.values, result.outputs["Rbar"])}
-    assert abs(rbar[(12.0, 2.0)] - rbar[(12.0, 1.0)]) > 0.05     # inside: IC 2 stays locked
+    assert abs(rbar[(12.0, 2.0)] - rbar[(12.0, 1.0)]) > 0.05  # inside: IC 2 stays locked
     assert rbar[(12.0, 2.0)] > rbar[(12.0, 1.0)]
-    for k in (2.0, 24.0):                                        # outside: the same
+    for k in (2.0, 24.0):  # outside: the same
         assert abs(rbar[(k, 2.0)] - rbar[(k, 1.0)]) < 0.01

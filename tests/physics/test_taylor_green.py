@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-from tgv_accuracy import run  # noqa: E402
+from tgv_accuracy import run
 
 SCENE = Path(__file__).resolve().parents[2] / "cases" / "taylor_green.yaml"
 NU = 0.005
@@ -22,8 +22,10 @@ NU = 0.005
 
 @pytest.fixture(scope="module")
 def runs():
-    return {n: {round(f["t"], 6): f for f in run(SCENE, n, 1.0, "double", 0.25)["frames"]}
-            for n in (50, 100)}
+    return {
+        n: {round(f["t"], 6): f for f in run(SCENE, n, 1.0, "double", 0.25)["frames"]}
+        for n in (50, 100)
+    }
 
 
 @pytest.mark.slow
@@ -40,7 +42,7 @@ def test_errors_shrink_with_resolution(runs, t):
     coarse, fine = runs[50][t], runs[100][t]
     assert abs(fine["E/E0"] - fine["E/E0 exact"]) < abs(coarse["E/E0"] - coarse["E/E0 exact"])
     assert fine["L1"] < coarse["L1"]
-    assert fine["L1"] < 0.02          # PySPH's EDAC reached 2.0 % at L/dx = 50 (t = 2)
+    assert fine["L1"] < 0.02  # PySPH's EDAC reached 2.0 % at L/dx = 50 (t = 2)
 
 
 @pytest.mark.slow

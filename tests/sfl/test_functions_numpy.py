@@ -32,6 +32,7 @@ N_PARTICLES = 3
 
 # --- helpers ---------------------------------------------------------------------------------
 
+
 def as_matrix(x):
     x = np.asarray(x)
     return x.reshape(1, 1) if x.ndim == 0 else x.reshape(-1, 1) if x.ndim == 1 else x
@@ -149,8 +150,7 @@ def assert_matches(out, ref, dtype, case):
     rtol, atol = rtol * case.tol, case.atol.get(dtype, atol * case.tol)
     assert out.dtype == dtype, (case.text, out.dtype)
     assert out.shape == ref.shape, (case.text, out.shape, ref.shape)
-    np.testing.assert_allclose(out, ref.astype(np.float64), rtol=rtol, atol=atol,
-                               err_msg=case.id)
+    np.testing.assert_allclose(out, ref.astype(np.float64), rtol=rtol, atol=atol, err_msg=case.id)
 
 
 # --- the reference table ------------------------------------------------------------------------
@@ -185,8 +185,11 @@ def unary_cases(name):
     fn, gen = UNARY[name]
 
     def make(rng):
-        return [Case(f"{name}(x)", {"x": gen(rng, s)}, lambda x: fn(x),
-                     exact_dtype=name in EXACT_UNARY) for s in ALL_SHAPES]
+        return [
+            Case(f"{name}(x)", {"x": gen(rng, s)}, lambda x: fn(x), exact_dtype=name in EXACT_UNARY)
+            for s in ALL_SHAPES
+        ]
+
     return make
 
 
@@ -214,12 +217,19 @@ def binary_cases(name):
         out = []
         for s in ALL_SHAPES:
             a = rnd(rng, s, -5, 5) if name == "mod" else rnd(rng, s, -2, 2)
-            out.append(Case(text, {"a": a, "b": gen_b(rng, s)}, lambda a, b: fn(a, b),
-                            exact_dtype=exact))
+            out.append(
+                Case(text, {"a": a, "b": gen_b(rng, s)}, lambda a, b: fn(a, b), exact_dtype=exact)
+            )
         if name in ("min", "max"):  # ties
-            out.append(Case(text, {"a": np.array([1.0, -2.0]), "b": np.array([1.0, 3.0])},
-                            lambda a, b: fn(a, b)))
+            out.append(
+                Case(
+                    text,
+                    {"a": np.array([1.0, -2.0]), "b": np.array([1.0, 3.0])},
+                    lambda a, b: fn(a, b),
+                )
+            )
         return out
+
     return make
 
 
@@ -242,23 +252,38 @@ def mul_cases(rng):
 
 
 def div_cases(rng):
-    return [Case("a / b", {"a": rnd(rng, s), "b": rnd_nz(rng, ())}, lambda a, b: a / b)
-            for s in ALL_SHAPES]
+    return [
+        Case("a / b", {"a": rnd(rng, s), "b": rnd_nz(rng, ())}, lambda a, b: a / b)
+        for s in ALL_SHAPES
+    ]
 
 
 def pow_cases(rng):
-    out = [Case("a ^ b", {"a": rnd(rng, (), 0.1, 3.0), "b": rnd(rng, (), -2.0, 2.0)},
-                lambda a, b: np.power(a, b)) for _ in range(4)]
-    out.append(Case("a ^ b", {"a": np.array(-1.7), "b": np.array(3.0)},
-                    lambda a, b: np.power(a, b)))
-    out.append(Case("a ^ b", {"a": np.array(-1.7), "b": np.array(-2.0)},
-                    lambda a, b: np.power(a, b)))
-    out.append(Case("a ^ b", {"a": np.array(0.0), "b": np.array(0.0)},
-                    lambda a, b: np.power(a, b)))
+    out = [
+        Case(
+            "a ^ b",
+            {"a": rnd(rng, (), 0.1, 3.0), "b": rnd(rng, (), -2.0, 2.0)},
+            lambda a, b: np.power(a, b),
+        )
+        for _ in range(4)
+    ]
+    out.append(
+        Case("a ^ b", {"a": np.array(-1.7), "b": np.array(3.0)}, lambda a, b: np.power(a, b))
+    )
+    out.append(
+        Case("a ^ b", {"a": np.array(-1.7), "b": np.array(-2.0)}, lambda a, b: np.power(a, b))
+    )
+    out.append(Case("a ^ b", {"a": np.array(0.0), "b": np.array(0.0)}, lambda a, b: np.power(a, b)))
     for s in SQUARE[1:]:
         for k in range(5):
-            out.append(Case("a ^ k", {"a": rnd(rng, s, -1.0, 1.0), "k": np.array(float(k))},
-                            lambda a, k: np.linalg.matrix_power(a, int(k)), static=("k",)))
+            out.append(
+                Case(
+                    "a ^ k",
+                    {"a": rnd(rng, s, -1.0, 1.0), "k": np.array(float(k))},
+                    lambda a, k: np.linalg.matrix_power(a, int(k)),
+                    static=("k",),
+                )
+            )
     return out
 
 
@@ -267,8 +292,10 @@ def neg_cases(rng):
 
 
 def magnitude_cases(rng):
-    return [Case("magnitude(x)", {"x": rnd(rng, s)}, lambda x: np.linalg.norm(x.ravel()))
-            for s in ALL_SHAPES]
+    return [
+        Case("magnitude(x)", {"x": rnd(rng, s)}, lambda x: np.linalg.norm(x.ravel()))
+        for s in ALL_SHAPES
+    ]
 
 
 def elem_cases(rng):
@@ -279,20 +306,28 @@ def elem_cases(rng):
         for k in range(x.size):
             pairs = {(k // cols, k % cols), (0, k)}  # row-major flat index row*cols + col
             for row, col in sorted(pairs):
-                out.append(Case("elem(x, i, j)", {"x": x, "i": np.array(float(row)),
-                                                  "j": np.array(float(col))},
-                                lambda x, i, j, k=k: x.ravel()[k], exact_dtype=True))
+                out.append(
+                    Case(
+                        "elem(x, i, j)",
+                        {"x": x, "i": np.array(float(row)), "j": np.array(float(col))},
+                        lambda x, i, j, k=k: x.ravel()[k],
+                        exact_dtype=True,
+                    )
+                )
     return out
 
 
 def transpose_cases(rng):
-    return [Case("transpose(x)", {"x": rnd(rng, s)}, lambda x: canonical(as_matrix(x).T))
-            for s in ALL_SHAPES]
+    return [
+        Case("transpose(x)", {"x": rnd(rng, s)}, lambda x: canonical(as_matrix(x).T))
+        for s in ALL_SHAPES
+    ]
 
 
 def square_cases(text, ref, gen=rnd, tol=1.0):
     def make(rng):
         return [Case(text, {"m": gen(rng, s)}, ref, tol=tol) for s in SQUARE]
+
     return make
 
 
@@ -305,14 +340,22 @@ def inv_ref(m):
 
 
 def identity_cases(rng):
-    return [Case("identity(n)", {"n": np.array(float(n))},
-                 lambda n: canonical(np.eye(int(n))), static=("n",)) for n in (1, 2, 3)]
+    return [
+        Case(
+            "identity(n)",
+            {"n": np.array(float(n))},
+            lambda n: canonical(np.eye(int(n))),
+            static=("n",),
+        )
+        for n in (1, 2, 3)
+    ]
 
 
 def cross_cases(rng):
-    return [Case("cross(a, b)", {"a": rnd(rng, (3,)), "b": rnd(rng, (3,))},
-                 lambda a, b: np.cross(a, b))
-            for _ in range(3)]
+    return [
+        Case("cross(a, b)", {"a": rnd(rng, (3,)), "b": rnd(rng, (3,))}, lambda a, b: np.cross(a, b))
+        for _ in range(3)
+    ]
 
 
 def de_q_ref(m):
@@ -339,8 +382,10 @@ def logm_ref(m):
 def eig_cases(text, ref, positive=False):
     """The default tolerances (float32: rtol = atol = 1e-5): the inputs are conditioned so
     that the worst error over 20000 float32 draws is 3e-6 (eigval, 3 x 3)."""
+
     def make(rng):
         return [Case(text, {"m": symmetric(rng, s, positive)}, ref) for s in SQUARE]
+
     return make
 
 
@@ -348,11 +393,16 @@ def first(x):
     return np.asarray(x).ravel()[0]
 
 
-COMPARE = {"lt": np.less, "gt": np.greater, "lte": np.less_equal, "gte": np.greater_equal,
-           "eq": np.equal, "neq": np.not_equal}
+COMPARE = {
+    "lt": np.less,
+    "gt": np.greater,
+    "lte": np.less_equal,
+    "gte": np.greater_equal,
+    "eq": np.equal,
+    "neq": np.not_equal,
+}
 LOGIC = {"and": np.logical_and, "or": np.logical_or, "xor": np.logical_xor}
-MIXED_PAIRS = [((), ()), ((2,), ()), ((), (3,)), ((3, 3), (2,)), ((1, 2), (2, 2)),
-               ((2, 3), (3, 2))]
+MIXED_PAIRS = [((), ()), ((2,), ()), ((), (3,)), ((3, 3), (2,)), ((1, 2), (2, 2)), ((2, 3), (3, 2))]
 
 
 def compare_cases(name):
@@ -365,79 +415,142 @@ def compare_cases(name):
         return np.asarray(float(fn(x != 0, y != 0) if logic else fn(x, y)))
 
     def make(rng):
-        return [Case(f"{name}(a, b)", {"a": pick(rng, sa, values), "b": pick(rng, sb, values)},
-                     ref, exact_dtype=True) for sa, sb in MIXED_PAIRS for _ in range(3)]
+        return [
+            Case(
+                f"{name}(a, b)",
+                {"a": pick(rng, sa, values), "b": pick(rng, sb, values)},
+                ref,
+                exact_dtype=True,
+            )
+            for sa, sb in MIXED_PAIRS
+            for _ in range(3)
+        ]
+
     return make
 
 
 def not_cases(rng):
-    return [Case("not(a)", {"a": pick(rng, s, [0.0, 1.0, -2.5])},
-                 lambda a: np.asarray(float(first(a) == 0)), exact_dtype=True)
-            for s in ALL_SHAPES for _ in range(2)]
+    return [
+        Case(
+            "not(a)",
+            {"a": pick(rng, s, [0.0, 1.0, -2.5])},
+            lambda a: np.asarray(float(first(a) == 0)),
+            exact_dtype=True,
+        )
+        for s in ALL_SHAPES
+        for _ in range(2)
+    ]
 
 
 def if_cases(rng):
     out = []
     for s in ALL_SHAPES:
         for sc in [(), (2,), (2, 2)]:
-            out.append(Case("if(c, a, b)", {"c": pick(rng, sc, [0.0, 1.0, -3.0]),
-                                            "a": rnd(rng, s), "b": rnd(rng, s)},
-                            lambda c, a, b: a if first(c) != 0 else b, exact_dtype=True))
+            out.append(
+                Case(
+                    "if(c, a, b)",
+                    {"c": pick(rng, sc, [0.0, 1.0, -3.0]), "a": rnd(rng, s), "b": rnd(rng, s)},
+                    lambda c, a, b: a if first(c) != 0 else b,
+                    exact_dtype=True,
+                )
+            )
     return out
 
 
 def limit_cases(rng):
     def ref(x, lo, hi):
         return np.asarray(np.clip(first(x), first(lo), first(hi)))
+
     out = []
     for s in ALL_SHAPES:
         for _ in range(2):
             lo = rnd(rng, (), -1.5, 0.0)
-            out.append(Case("limit(x, lo, hi)", {"x": rnd(rng, s), "lo": lo,
-                                                 "hi": lo + rnd(rng, (), 0.1, 2.0)},
-                            ref, exact_dtype=True))
-    out.append(Case("limit(x, lo, hi)", {"x": rnd(rng, (2,)), "lo": np.array([-0.5, 9.0]),
-                                         "hi": np.array([0.5, -9.0])}, ref, exact_dtype=True))
+            out.append(
+                Case(
+                    "limit(x, lo, hi)",
+                    {"x": rnd(rng, s), "lo": lo, "hi": lo + rnd(rng, (), 0.1, 2.0)},
+                    ref,
+                    exact_dtype=True,
+                )
+            )
+    out.append(
+        Case(
+            "limit(x, lo, hi)",
+            {"x": rnd(rng, (2,)), "lo": np.array([-0.5, 9.0]), "hi": np.array([0.5, -9.0])},
+            ref,
+            exact_dtype=True,
+        )
+    )
     return out
 
 
 def euler_cases(name):
     def make(rng):
-        return [Case(f"{name}(x, v, dt)", {"x": rnd(rng, s), "v": rnd(rng, s),
-                                           "dt": rnd(rng, (), 1e-3, 0.1)},
-                     lambda x, v, dt: x + v * dt) for s in ALL_SHAPES]
+        return [
+            Case(
+                f"{name}(x, v, dt)",
+                {"x": rnd(rng, s), "v": rnd(rng, s), "dt": rnd(rng, (), 1e-3, 0.1)},
+                lambda x, v, dt: x + v * dt,
+            )
+            for s in ALL_SHAPES
+        ]
+
     return make
 
 
 def verlet_r_cases(rng):
-    return [Case("verlet_r(r, v, a, dt)", {"r": rnd(rng, s), "v": rnd(rng, s),
-                                           "a": rnd(rng, s), "dt": rnd(rng, (), 1e-3, 0.1)},
-                 lambda r, v, a, dt: r + v * dt + 0.5 * a * dt * dt) for s in ALL_SHAPES]
+    return [
+        Case(
+            "verlet_r(r, v, a, dt)",
+            {"r": rnd(rng, s), "v": rnd(rng, s), "a": rnd(rng, s), "dt": rnd(rng, (), 1e-3, 0.1)},
+            lambda r, v, a, dt: r + v * dt + 0.5 * a * dt * dt,
+        )
+        for s in ALL_SHAPES
+    ]
 
 
 CASES: dict[str, Callable] = {
     **{name: unary_cases(name) for name in UNARY},
     **{name: binary_cases(name) for name in BINARY_SAME_SHAPE},
-    "*": mul_cases, "/": div_cases, "^": pow_cases, "neg": neg_cases,
-    "magnitude": magnitude_cases, "elem": elem_cases, "transpose": transpose_cases,
+    "*": mul_cases,
+    "/": div_cases,
+    "^": pow_cases,
+    "neg": neg_cases,
+    "magnitude": magnitude_cases,
+    "elem": elem_cases,
+    "transpose": transpose_cases,
     "trace": square_cases("trace(m)", lambda m: np.asarray(np.trace(as_matrix(m)))),
     "determinant": square_cases("determinant(m)", det_ref, well_conditioned, tol=10),
     "inverse": square_cases("inverse(m)", inv_ref, well_conditioned, tol=10),
-    "identity": identity_cases, "cross": cross_cases,
+    "identity": identity_cases,
+    "cross": cross_cases,
     "deQ": square_cases("deQ(m)", de_q_ref, well_conditioned, tol=100),
     "deR": square_cases("deR(m)", de_r_ref, well_conditioned, tol=100),
     "eigsys": eig_cases("eigsys(m)", eigsys_ref),
     "eigval": eig_cases("eigval(m)", eigval_ref),
     "logm": eig_cases("logm(m)", logm_ref, positive=True),
     **{name: compare_cases(name) for name in list(COMPARE) + list(LOGIC)},
-    "not": not_cases, "if": if_cases, "limit": limit_cases,
-    "euler": euler_cases("euler"), "predictor": euler_cases("predictor"),
+    "not": not_cases,
+    "if": if_cases,
+    "limit": limit_cases,
+    "euler": euler_cases("euler"),
+    "predictor": euler_cases("predictor"),
     "verlet_r": verlet_r_cases,
 }
 
 # names with their own tests below (randomness, reductions over particles, history)
-SPECIAL = {"rand", "urand", "nrand", "lnrand", "fsum", "fmean", "fmin", "fmax",
-           "corrector", "verlet_v"}
+SPECIAL = {
+    "rand",
+    "urand",
+    "nrand",
+    "lnrand",
+    "fsum",
+    "fmean",
+    "fmin",
+    "fmax",
+    "corrector",
+    "verlet_v",
+}
 # operators that sum over neighbours need a particle scene: tests/operators/test_sph_oracle.py
 # and test_laws_oracle.py compare every one of them with a brute-force NumPy implementation
 NEIGHBOUR_OPERATORS = {n for n, spec in REG.functions.items() if pair_requirements(spec)}
@@ -475,21 +588,22 @@ def test_per_particle_matches_numpy(name):
         pytest.fail(f"no NumPy reference for the registered name {name!r}")
     draws = [CASES[name](np.random.default_rng(_seed(name) + k)) for k in range(N_PARTICLES)]
     groups = list(zip(*draws))
-    for group in groups[::max(1, len(groups) // 2)][:2]:  # two shapes keep the run short
+    for group in groups[:: max(1, len(groups) // 2)][:2]:  # two shapes keep the run short
         case = group[0]
         per_draw = [dict(c.symbols, **{s: case.symbols[s] for s in case.static}) for c in group]
         statics = {s: case.symbols[s] for s in case.static}
-        particles = {k: np.stack([d[k] for d in per_draw]) for k in case.symbols
-                     if k not in case.static}
+        particles = {
+            k: np.stack([d[k] for d in per_draw]) for k in case.symbols if k not in case.static
+        }
         if not particles:
             continue
-        out = np.asarray(sfl.evaluate(case.text, dtype=np.float64, particles=particles,
-                                      **statics))
+        out = np.asarray(sfl.evaluate(case.text, dtype=np.float64, particles=particles, **statics))
         ref = np.stack([reference(case, np.float64, d) for d in per_draw])
         assert_matches(out, ref, np.float64, case)
 
 
 # --- properties of the decompositions ---------------------------------------------------------
+
 
 @pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
 @pytest.mark.parametrize("n", [2, 3])
@@ -510,7 +624,7 @@ def test_qr_properties(n, dtype):
 @pytest.mark.parametrize("n", [2, 3])
 def test_eigen_properties(n, dtype):
     rng = np.random.default_rng(10 + n)
-    tol = 1e-10 if dtype == np.float64 else 1e-5    # float32: worst seen 9e-7 (300 draws)
+    tol = 1e-10 if dtype == np.float64 else 1e-5  # float32: worst seen 9e-7 (300 draws)
     for _ in range(4):
         m = symmetric(rng, (n, n))
         u = run("eigsys(m)", dtype, m=m).astype(np.float64)
@@ -530,7 +644,7 @@ def test_eigen_properties(n, dtype):
 @pytest.mark.parametrize("n", [2, 3])
 def test_logm_inverts_expm(n, dtype):
     rng = np.random.default_rng(20 + n)
-    tol = 1e-11 if dtype == np.float64 else 1e-5    # float32: worst seen 3e-6 (300 draws)
+    tol = 1e-11 if dtype == np.float64 else 1e-5  # float32: worst seen 3e-6 (300 draws)
     for _ in range(4):
         m = symmetric(rng, (n, n), positive=True)
         log_m = run("logm(m)", dtype, m=m).astype(np.float64)
@@ -561,8 +675,9 @@ def test_inverse_times_matrix_is_identity():
         m = well_conditioned(rng, (n, n))
         out = run("inverse(m) * m", np.float64, m=m)
         np.testing.assert_allclose(out, np.eye(n), atol=1e-13)
-        assert float(run("determinant(inverse(m)) * determinant(m)", np.float64, m=m)) == \
-            pytest.approx(1.0, rel=1e-13)
+        assert float(
+            run("determinant(inverse(m)) * determinant(m)", np.float64, m=m)
+        ) == pytest.approx(1.0, rel=1e-13)
 
 
 def test_inverse_has_no_singularity_check():
@@ -572,8 +687,10 @@ def test_inverse_has_no_singularity_check():
 
 def test_elem_flat_index_rule():
     m = np.arange(6.0).reshape(2, 3)
-    assert [float(run(f"elem(m, {i}, {j})", np.float64, m=m)) for i, j in
-            [(0, 0), (0, 2), (1, 0), (1, 2), (0, 4), (0, 5)]] == [0.0, 2.0, 3.0, 5.0, 4.0, 5.0]
+    assert [
+        float(run(f"elem(m, {i}, {j})", np.float64, m=m))
+        for i, j in [(0, 0), (0, 2), (1, 0), (1, 2), (0, 4), (0, 5)]
+    ] == [0.0, 2.0, 3.0, 5.0, 4.0, 5.0]
     v = np.array([7.0, 8.0, 9.0])
     assert float(run("elem(v, 2, 0)", np.float64, v=v)) == 9.0  # a column vector has 1 column
     assert float(run("elem(v, 0, 2)", np.float64, v=v)) == 9.0  # ... so (0, 2) is flat index 2
@@ -600,7 +717,7 @@ def test_floor_and_trunc_guard_against_round_off():
     assert float(run("floor(-0.0000001)", np.float64)) == 0.0
     assert float(run("trunc(-2.5)", np.float64)) == -2.0
     assert float(run("trunc(-0.9999999)", np.float64)) == 0.0
-    assert float(run("mod(-1, 3)", np.float64)) == 2.0   # floor-based, like Python's %
+    assert float(run("mod(-1, 3)", np.float64)) == 2.0  # floor-based, like Python's %
     assert float(run("mod(7, -3)", np.float64)) == -2.0
 
 
@@ -609,16 +726,39 @@ def test_comparisons_and_logic_use_first_elements_and_return_0_or_1():
         out = run(text, np.float64, **kw)
         assert out.shape == ()
         return float(out)
-    assert [ev(t) for t in ["lt(1, 2)", "lt(2, 1)", "lt(1, 1)", "lte(1, 1)", "gt(3, 2)",
-                            "gte(2, 3)", "eq(2, 2)", "neq(2, 2)", "neq(1, 2)"]] == \
-        [1, 0, 0, 1, 1, 0, 1, 0, 1]
+
+    assert [
+        ev(t)
+        for t in [
+            "lt(1, 2)",
+            "lt(2, 1)",
+            "lt(1, 1)",
+            "lte(1, 1)",
+            "gt(3, 2)",
+            "gte(2, 3)",
+            "eq(2, 2)",
+            "neq(2, 2)",
+            "neq(1, 2)",
+        ]
+    ] == [1, 0, 0, 1, 1, 0, 1, 0, 1]
     v = np.array([1.0, 99.0])
     assert ev("eq(v, 1)", v=v) == 1.0
     assert ev("lt(v, (2;0|0;0))", v=v) == 1.0
     assert ev("gt(transpose(v), 50)", v=v) == 0.0
-    assert [ev(t) for t in ["and(1, 0)", "and(-3, 0.5)", "or(0, 0)", "or(0, -1)", "xor(1, 1)",
-                            "xor(0, 2)", "not(0)", "not(-4)", "not(0|1)"]] == \
-        [0, 1, 0, 1, 0, 1, 1, 0, 1]
+    assert [
+        ev(t)
+        for t in [
+            "and(1, 0)",
+            "and(-3, 0.5)",
+            "or(0, 0)",
+            "or(0, -1)",
+            "xor(1, 1)",
+            "xor(0, 2)",
+            "not(0)",
+            "not(-4)",
+            "not(0|1)",
+        ]
+    ] == [0, 1, 0, 1, 0, 1, 1, 0, 1]
     assert ev("if(lt(a, b), a, b)", a=3.0, b=2.0) == 2.0
     np.testing.assert_array_equal(run("if(0|1, 1|2, 3|4)", np.float64), [3.0, 4.0])
     # both branches are evaluated, but only the chosen one is returned
@@ -646,21 +786,24 @@ def test_jitted_evaluation_matches_static_evaluation():
     static = run(text, np.float64, m=m, v=v, i=1.0, j=2.0)
     traced = jax.jit(lambda m, v, i, j: sfl.evaluate(text, m=m, v=v, i=i, j=j))(m, v, 1.0, 2.0)
     np.testing.assert_allclose(np.asarray(traced), static, rtol=1e-12)
-    ref = np.linalg.inv(m) @ v + m[1, 2] * np.cross(v, m @ v) - \
-        np.linalg.norm(v) * qr_positive(m)[0] @ v
+    ref = (
+        np.linalg.inv(m) @ v
+        + m[1, 2] * np.cross(v, m @ v)
+        - np.linalg.norm(v) * qr_positive(m)[0] @ v
+    )
     np.testing.assert_allclose(static, ref, rtol=1e-11)
 
 
 # --- integrators that read history ----------------------------------------------------------------
 
-@pytest.mark.parametrize("text, arg", [("corrector(x, v, dt)", "x"),
-                                       ("verlet_v(v, a, dt)", "a")])
+
+@pytest.mark.parametrize("text, arg", [("corrector(x, v, dt)", "x"), ("verlet_v(v, a, dt)", "a")])
 def test_history_integrators_need_a_running_scene(text, arg):
     with pytest.raises(sfl.SFLArgumentError) as info:
         sfl.evaluate(text, x=1.0, v=2.0, a=3.0, dt=0.1)
     err = info.value
     assert "has no history here" in err.message and f"'{arg}'" in err.message
-    assert text[err.start:err.end] == arg
+    assert text[err.start : err.end] == arg
     assert "^" in str(err)
 
 
@@ -673,6 +816,7 @@ def test_history_integrators_need_a_symbol_argument():
 
 # --- reductions over particles ----------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("dtype", DTYPES, ids=DTYPE_IDS)
 @pytest.mark.parametrize("shape", ALL_SHAPES, ids=lambda s: "x".join(map(str, s)) or "scalar")
 def test_fsum_fmean(shape, dtype):
@@ -680,8 +824,11 @@ def test_fsum_fmean(shape, dtype):
     x = rng.normal(size=(50,) + shape)
     xd = x.astype(dtype).astype(np.float64)
     rtol = TOL[dtype][0] * 10
-    for text, ref in [("fsum(x)", xd.sum(0)), ("fmean(x)", xd.mean(0)),
-                      ("fsum(2*x)", 2 * xd.sum(0))]:
+    for text, ref in [
+        ("fsum(x)", xd.sum(0)),
+        ("fmean(x)", xd.mean(0)),
+        ("fsum(2*x)", 2 * xd.sum(0)),
+    ]:
         out = np.asarray(sfl.evaluate(text, dtype=dtype, particles={"x": x}))
         assert out.shape == shape and out.dtype == dtype
         np.testing.assert_allclose(out, ref, rtol=rtol, atol=rtol * np.abs(xd).sum(0).max())
@@ -691,9 +838,13 @@ def test_fsum_fmean(shape, dtype):
 def test_fmin_fmax(dtype):
     s = np.random.default_rng(1).normal(size=40)
     sd = s.astype(dtype)
-    for text, ref in [("fmin(s)", sd.min()), ("fmax(s)", sd.max()),
-                      ("fmax(s) - fmin(s)", np.float64(sd.max()) - np.float64(sd.min())),
-                      ("fmax(-s)", -sd.min()), ("fmin(s*s)", (sd * sd).min())]:
+    for text, ref in [
+        ("fmin(s)", sd.min()),
+        ("fmax(s)", sd.max()),
+        ("fmax(s) - fmin(s)", np.float64(sd.max()) - np.float64(sd.min())),
+        ("fmax(-s)", -sd.min()),
+        ("fmin(s*s)", (sd * sd).min()),
+    ]:
         out = np.asarray(sfl.evaluate(text, dtype=dtype, particles={"s": s}))
         assert out.shape == () and out.dtype == dtype
         np.testing.assert_allclose(out, ref, rtol=TOL[dtype][0])
@@ -708,8 +859,11 @@ def test_reductions_are_global_values_inside_per_particle_expressions():
     np.testing.assert_allclose(centred, x - x.mean(0), rtol=1e-13, atol=1e-14)
     assert float(sfl.evaluate("fsum(1)", particles={"s": s})) == 30.0
     assert float(sfl.evaluate("fmean(c)", particles={"s": s}, c=4.0)) == 4.0
-    np.testing.assert_allclose(np.asarray(sfl.evaluate("fsum(s*x)", particles={"x": x, "s": s})),
-                               (s[:, None] * x).sum(0), rtol=1e-13)
+    np.testing.assert_allclose(
+        np.asarray(sfl.evaluate("fsum(s*x)", particles={"x": x, "s": s})),
+        (s[:, None] * x).sum(0),
+        rtol=1e-13,
+    )
     # the original shared one cached result between all reductions; here each has its own
     out = float(sfl.evaluate("fsum(s) + 10*fmax(s) + 100*fmin(s)", particles={"s": s}))
     assert out == pytest.approx(s.sum() + 10 * s.max() + 100 * s.min(), rel=1e-13)
@@ -722,8 +876,9 @@ PARTS = {"p": np.zeros(N_RANDOM)}
 
 
 def draw(text, seed=0, dtype=None, particles=PARTS, **symbols):
-    return np.asarray(sfl.evaluate(text, key=jax.random.key(seed), dtype=dtype,
-                                   particles=particles, **symbols))
+    return np.asarray(
+        sfl.evaluate(text, key=jax.random.key(seed), dtype=dtype, particles=particles, **symbols)
+    )
 
 
 def within(sample_stat, expected, sigma, k=6.0):

@@ -21,15 +21,55 @@ from hypothesis import strategies as st
 import sfl
 from sfl.ast import BinOp, Call, Name, Neg, Number, Tensor
 
-FUZZ = settings(max_examples=300, deadline=None, database=None,
-                suppress_health_check=[HealthCheck.too_slow])
-VALID = settings(max_examples=150, deadline=None, database=None,
-                 suppress_health_check=[HealthCheck.too_slow])
+FUZZ = settings(
+    max_examples=300, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow]
+)
+VALID = settings(
+    max_examples=150, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow]
+)
 
 SFL_CHARS = list("abcxyzeEsinopq_0123456789+-*/^:%|;(),.= ") + ["\n", "\t"]
-TOKENS = ["sin", "cos", "max", "a", "b", "x", "e", "1", "2.5", ".5", "3.", "1e3", "2E-2", "+",
-          "-", "*", "/", "^", ":", "%", "|", ";", "(", ")", ",", "=", " ", "(1|2)", "1;2",
-          "identity(2)", "elem(", "é", "#", "٣", "\u00a0", "!", "==", "0/0", "1e999"]
+TOKENS = [
+    "sin",
+    "cos",
+    "max",
+    "a",
+    "b",
+    "x",
+    "e",
+    "1",
+    "2.5",
+    ".5",
+    "3.",
+    "1e3",
+    "2E-2",
+    "+",
+    "-",
+    "*",
+    "/",
+    "^",
+    ":",
+    "%",
+    "|",
+    ";",
+    "(",
+    ")",
+    ",",
+    "=",
+    " ",
+    "(1|2)",
+    "1;2",
+    "identity(2)",
+    "elem(",
+    "é",
+    "#",
+    "٣",
+    "\u00a0",
+    "!",
+    "==",
+    "0/0",
+    "1e999",
+]
 
 random_text = st.one_of(
     st.text(st.one_of(st.sampled_from(SFL_CHARS), st.characters()), max_size=40),
@@ -59,8 +99,13 @@ def assert_round_trip(root) -> None:
 
 def small_exponents(root) -> bool:
     """No huge matrix powers (they unroll into that many products)."""
-    return not any(isinstance(n, BinOp) and n.op == "^" and isinstance(n.right, Number)
-                   and abs(n.right.value) > 50 for n in root.walk())
+    return not any(
+        isinstance(n, BinOp)
+        and n.op == "^"
+        and isinstance(n.right, Number)
+        and abs(n.right.value) > 50
+        for n in root.walk()
+    )
 
 
 @FUZZ
@@ -92,7 +137,7 @@ def test_random_equations_parse_or_raise_a_syntax_error(text):
         assert_syntax_error(err, text)
     else:
         assert text.count("=") == 1
-        assert text[eq.lhs_span[0]:eq.lhs_span[1]] == eq.lhs and eq.lhs.isidentifier()
+        assert text[eq.lhs_span[0] : eq.lhs_span[1]] == eq.lhs and eq.lhs.isidentifier()
         assert_round_trip(eq.rhs.root)
 
 
@@ -107,7 +152,7 @@ def test_number_like_text(text):
     assert_round_trip(root)
     for n in root.walk():
         if isinstance(n, Number):
-            assert n.value == float(n.text) and text[n.span[0]:n.span[1]] == n.text
+            assert n.value == float(n.text) and text[n.span[0] : n.span[1]] == n.text
 
 
 def test_non_ascii_digits_and_spaces_are_not_sfl():
@@ -131,8 +176,9 @@ NUMBER_TEXTS = st.one_of(
     st.sampled_from(["0.5", ".25", "3.", "1e-3", "2.5E+1", "007", "1e0"]),
 )
 
-leaves = st.one_of(NUMBER_TEXTS.map(lambda t: ("num", t)),
-                   st.sampled_from(NAMES).map(lambda n: ("name", n)))
+leaves = st.one_of(
+    NUMBER_TEXTS.map(lambda t: ("num", t)), st.sampled_from(NAMES).map(lambda n: ("name", n))
+)
 
 
 def extend(children):
@@ -157,6 +203,7 @@ def level(t):
 
 def render(t, draw_paren, draw_space):
     """SFL text for tree t, with the parentheses the grammar needs plus some random extra."""
+
     def sp():
         return draw_space()
 
@@ -174,8 +221,12 @@ def render(t, draw_paren, draw_space):
     if kind in ("neg", "pos"):
         return ("-" if kind == "neg" else "+") + sp() + sub(t[1], LEVEL["neg"])
     if kind == "call":
-        return t[1] + "(" + ",".join(sp() + render(a, draw_paren, draw_space) + sp()
-                                     for a in t[2:]) + ")"
+        return (
+            t[1]
+            + "("
+            + ",".join(sp() + render(a, draw_paren, draw_space) + sp() for a in t[2:])
+            + ")"
+        )
     op, left, right = t
     if op == "^":  # atom ^ unary
         return sub(left, LEVEL["atom"]) + sp() + "^" + sp() + sub(right, LEVEL["neg"])
@@ -215,8 +266,7 @@ def sfl_tree(node):
 
 
 UNARY_REF = {"sin": np.sin, "cos": np.cos, "exp": np.exp, "abs": np.abs}
-BINARY_REF = {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide,
-              "^": np.power}
+BINARY_REF = {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide, "^": np.power}
 
 
 def reference(t, env, noise=None):
@@ -274,21 +324,23 @@ def test_valid_expressions_match_a_reference_evaluator(t, rnd, env):
     assert abs(out - ref) <= 1e-9 * abs(ref) + 1e-12 + 10 * spread, (text, out, ref, spread)
 
 
-@pytest.mark.parametrize("t, text", [
-    (("-", ("name", "a"), ("-", ("name", "b"), ("name", "c"))), "a-(b-c)"),
-    (("^", ("neg", ("num", "2")), ("num", "2")), "(-2)^2"),
-    (("neg", ("^", ("num", "2"), ("num", "2"))), "-2^2"),
-    (("^", ("num", "2"), ("neg", ("num", "1"))), "2^-1"),
-    (("*", ("name", "a"), ("neg", ("name", "b"))), "a*-b"),
-    (("^", ("^", ("num", "2"), ("num", "3")), ("num", "2")), "(2^3)^2"),
-    (("^", ("num", "2"), ("^", ("num", "3"), ("num", "2"))), "2^3^2"),
-    (("/", ("name", "a"), ("*", ("name", "b"), ("name", "c"))), "a/(b*c)"),
-    (("neg", ("+", ("name", "a"), ("name", "b"))), "-(a+b)"),
-    (("^", ("call", "max", ("name", "a"), ("num", "1")), ("num", "2")), "max(a,1)^2"),
-])
+@pytest.mark.parametrize(
+    "t, text",
+    [
+        (("-", ("name", "a"), ("-", ("name", "b"), ("name", "c"))), "a-(b-c)"),
+        (("^", ("neg", ("num", "2")), ("num", "2")), "(-2)^2"),
+        (("neg", ("^", ("num", "2"), ("num", "2"))), "-2^2"),
+        (("^", ("num", "2"), ("neg", ("num", "1"))), "2^-1"),
+        (("*", ("name", "a"), ("neg", ("name", "b"))), "a*-b"),
+        (("^", ("^", ("num", "2"), ("num", "3")), ("num", "2")), "(2^3)^2"),
+        (("^", ("num", "2"), ("^", ("num", "3"), ("num", "2"))), "2^3^2"),
+        (("/", ("name", "a"), ("*", ("name", "b"), ("name", "c"))), "a/(b*c)"),
+        (("neg", ("+", ("name", "a"), ("name", "b"))), "-(a+b)"),
+        (("^", ("call", "max", ("name", "a"), ("num", "1")), ("num", "2")), "max(a,1)^2"),
+    ],
+)
 def test_renderer_of_the_reference_is_right(t, text):
     """The test's own renderer inserts exactly the parentheses SFL needs."""
     assert render(t, lambda: False, lambda: "") == text
     env = dict(a=1.5, b=-2.0, c=0.5)
-    assert float(sfl.evaluate(text, **env)) == pytest.approx(float(reference(t, env)),
-                                                            rel=1e-15)
+    assert float(sfl.evaluate(text, **env)) == pytest.approx(float(reference(t, env)), rel=1e-15)

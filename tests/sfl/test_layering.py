@@ -32,17 +32,20 @@ def test_sfl_sources_import_no_operator_or_engine_module():
 
 
 def test_importing_sfl_loads_neither_package():
-    code = ("import sys, sfl; sfl.parse('a + sin(b)'); "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
-            f"{FORBIDDEN!r}))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd=SFL.parent)
+    code = (
+        "import sys, sfl; sfl.parse('a + sin(b)'); "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+        f"{FORBIDDEN!r}))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=SFL.parent
+    )
     assert out.stdout.strip() == "[]"
 
 
 def test_sfl_evaluate_without_a_vocabulary_says_what_to_do():
-    code = ("import sfl\ntry:\n    sfl.evaluate('1 + 1')\nexcept LookupError as e:\n"
-            "    print(e)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd=SFL.parent)
+    code = "import sfl\ntry:\n    sfl.evaluate('1 + 1')\nexcept LookupError as e:\n    print(e)\n"
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=SFL.parent
+    )
     assert "import operators" in out.stdout

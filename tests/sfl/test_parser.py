@@ -36,57 +36,64 @@ def tree(text):
 
 # --- precedence and associativity ---------------------------------------------------------
 
-@pytest.mark.parametrize("text, value", [
-    ("1+2*3", 7.0),
-    ("(1+2)*3", 9.0),
-    ("2^3^2", 512.0),          # right-associative: 2^(3^2)
-    ("(2^3)^2", 64.0),
-    ("-2^2", -4.0),            # unary minus binds looser than ^
-    ("(-2)^2", 4.0),
-    ("2^-1", 0.5),             # unary minus allowed after ^
-    ("2^-1^2", 0.5),           # 2^(-(1^2))
-    ("8/2/2", 2.0),            # left-associative
-    ("8/(2/2)", 8.0),
-    ("10-3-2", 5.0),
-    ("10-(3-2)", 9.0),
-    ("2*3^2", 18.0),
-    ("-3*-2", 6.0),
-    ("3--2", 5.0),
-    ("+3", 3.0),
-    ("1+-+-2", 3.0),
-    ("2*3/4*5", 7.5),          # ((2*3)/4)*5
-    ("(1 + 8 % 2)", 5.0),      # '%' binds like '*' inside parentheses (the original's quirk fixed)
-    ("(1 + 2 : 3)", 7.0),      # ':' binds like '*'
-    ("(12 % 2 * 3)", 18.0),    # left to right at equal precedence: (12%2)*3
-    ("(12 / 2 % 3)", 2.0),
-    ("(2 * 3 : 4 % 8)", 3.0),
-    ("((1 - 6 % 3) * 2)", -2.0),
-    ("1e2+2.5E-1+.5+3.", 103.75),
-])
+
+@pytest.mark.parametrize(
+    "text, value",
+    [
+        ("1+2*3", 7.0),
+        ("(1+2)*3", 9.0),
+        ("2^3^2", 512.0),  # right-associative: 2^(3^2)
+        ("(2^3)^2", 64.0),
+        ("-2^2", -4.0),  # unary minus binds looser than ^
+        ("(-2)^2", 4.0),
+        ("2^-1", 0.5),  # unary minus allowed after ^
+        ("2^-1^2", 0.5),  # 2^(-(1^2))
+        ("8/2/2", 2.0),  # left-associative
+        ("8/(2/2)", 8.0),
+        ("10-3-2", 5.0),
+        ("10-(3-2)", 9.0),
+        ("2*3^2", 18.0),
+        ("-3*-2", 6.0),
+        ("3--2", 5.0),
+        ("+3", 3.0),
+        ("1+-+-2", 3.0),
+        ("2*3/4*5", 7.5),  # ((2*3)/4)*5
+        ("(1 + 8 % 2)", 5.0),  # '%' binds like '*' inside parentheses (the original's quirk fixed)
+        ("(1 + 2 : 3)", 7.0),  # ':' binds like '*'
+        ("(12 % 2 * 3)", 18.0),  # left to right at equal precedence: (12%2)*3
+        ("(12 / 2 % 3)", 2.0),
+        ("(2 * 3 : 4 % 8)", 3.0),
+        ("((1 - 6 % 3) * 2)", -2.0),
+        ("1e2+2.5E-1+.5+3.", 103.75),
+    ],
+)
 def test_precedence_values(text, value):
     assert ev(text) == pytest.approx(value, rel=1e-15)
 
 
-@pytest.mark.parametrize("text, expected", [
-    ("1+2*3", ("+", 1.0, ("*", 2.0, 3.0))),
-    ("2^3^2", ("^", 2.0, ("^", 3.0, 2.0))),
-    ("-2^2", ("neg", ("^", 2.0, 2.0))),
-    ("a*-b", ("*", "a", ("neg", "b"))),
-    ("2^-1", ("^", 2.0, ("neg", 1.0))),
-    ("8/2/2", ("/", ("/", 8.0, 2.0), 2.0)),
-    ("a-b-c", ("-", ("-", "a", "b"), "c")),
-    ("a+b%c", ("+", "a", ("%", "b", "c"))),
-    ("(a+b%c)", ("+", "a", ("%", "b", "c"))),
-    ("(a*b%c)", ("%", ("*", "a", "b"), "c")),
-    ("(a%b*c)", ("*", ("%", "a", "b"), "c")),
-    ("(a-b:c)", ("-", "a", (":", "b", "c"))),
-    ("a:b/c", ("/", (":", "a", "b"), "c")),
-    ("-a*b", ("*", ("neg", "a"), "b")),
-    ("--a", ("neg", ("neg", "a"))),
-    ("+a", "a"),
-    ("f(x)^2", ("^", ("f()", "x"), 2.0)),
-    ("a^b*c", ("*", ("^", "a", "b"), "c")),
-])
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("1+2*3", ("+", 1.0, ("*", 2.0, 3.0))),
+        ("2^3^2", ("^", 2.0, ("^", 3.0, 2.0))),
+        ("-2^2", ("neg", ("^", 2.0, 2.0))),
+        ("a*-b", ("*", "a", ("neg", "b"))),
+        ("2^-1", ("^", 2.0, ("neg", 1.0))),
+        ("8/2/2", ("/", ("/", 8.0, 2.0), 2.0)),
+        ("a-b-c", ("-", ("-", "a", "b"), "c")),
+        ("a+b%c", ("+", "a", ("%", "b", "c"))),
+        ("(a+b%c)", ("+", "a", ("%", "b", "c"))),
+        ("(a*b%c)", ("%", ("*", "a", "b"), "c")),
+        ("(a%b*c)", ("*", ("%", "a", "b"), "c")),
+        ("(a-b:c)", ("-", "a", (":", "b", "c"))),
+        ("a:b/c", ("/", (":", "a", "b"), "c")),
+        ("-a*b", ("*", ("neg", "a"), "b")),
+        ("--a", ("neg", ("neg", "a"))),
+        ("+a", "a"),
+        ("f(x)^2", ("^", ("f()", "x"), 2.0)),
+        ("a^b*c", ("*", ("^", "a", "b"), "c")),
+    ],
+)
 def test_precedence_trees(text, expected):
     assert tree(text) == expected
 
@@ -99,21 +106,25 @@ def test_unary_minus_after_operator_evaluates():
 
 # --- tensor literals -----------------------------------------------------------------------
 
-@pytest.mark.parametrize("text, shape, values", [
-    ("0|-9.81", (2,), [0.0, -9.81]),
-    ("1|2|3", (3,), [1.0, 2.0, 3.0]),
-    ("a;b", (1, 2), [[1.5, -2.0]]),
-    ("1;2;3", (1, 3), [[1.0, 2.0, 3.0]]),
-    ("1;0|0;1", (2, 2), [[1.0, 0.0], [0.0, 1.0]]),
-    ("1;2|3;4|5;6", (3, 2), [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]),
-    ("1;2;3|4;5;6", (2, 3), [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]),
-    ("a+1|2*b", (2,), [2.5, -4.0]),       # components are whole expressions
-    ("-a|-b", (2,), [-1.5, 2.0]),
-    ("sin(0)|cos(0)", (2,), [0.0, 1.0]),
-    ("(1|2)*3", (2,), [3.0, 6.0]),
-    ("2*(1;2)", (1, 2), [[2.0, 4.0]]),
-    ("(1|2)", (2,), [1.0, 2.0]),
-])
+
+@pytest.mark.parametrize(
+    "text, shape, values",
+    [
+        ("0|-9.81", (2,), [0.0, -9.81]),
+        ("1|2|3", (3,), [1.0, 2.0, 3.0]),
+        ("a;b", (1, 2), [[1.5, -2.0]]),
+        ("1;2;3", (1, 3), [[1.0, 2.0, 3.0]]),
+        ("1;0|0;1", (2, 2), [[1.0, 0.0], [0.0, 1.0]]),
+        ("1;2|3;4|5;6", (3, 2), [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]),
+        ("1;2;3|4;5;6", (2, 3), [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]),
+        ("a+1|2*b", (2,), [2.5, -4.0]),  # components are whole expressions
+        ("-a|-b", (2,), [-1.5, 2.0]),
+        ("sin(0)|cos(0)", (2,), [0.0, 1.0]),
+        ("(1|2)*3", (2,), [3.0, 6.0]),
+        ("2*(1;2)", (1, 2), [[2.0, 4.0]]),
+        ("(1|2)", (2,), [1.0, 2.0]),
+    ],
+)
 def test_tensor_literals(text, shape, values):
     out = sfl.evaluate(text, a=1.5, b=-2.0)
     assert out.shape == shape
@@ -149,11 +160,12 @@ def test_single_component_literal_may_be_a_tensor():
 
 # --- spans -----------------------------------------------------------------------------------
 
+
 def test_spans_point_at_the_right_characters():
     text = "  -x + sin(b*2.50)"
     root = sfl.parse(text).root
     assert isinstance(root, BinOp) and root.op == "+"
-    sl = lambda span: text[span[0]:span[1]]  # noqa: E731
+    sl = lambda span: text[span[0] : span[1]]  # noqa: E731
     assert sl(root.span) == "-x + sin(b*2.50)"
     assert sl(root.op_span) == "+"
     assert sl(root.left.span) == "-x"
@@ -171,18 +183,18 @@ def test_spans_point_at_the_right_characters():
 def test_spans_of_groups_and_tensors():
     text = "(a+b)*c ; 1|2"
     root = sfl.parse(text).root
-    sl = lambda span: text[span[0]:span[1]]  # noqa: E731
+    sl = lambda span: text[span[0] : span[1]]  # noqa: E731
     assert isinstance(root, Tensor)
     assert sl(root.span) == text
     prod = root.rows[0][0]
-    assert sl(prod.span) == "(a+b)*c"       # the group's parentheses belong to the product
-    assert sl(prod.left.span) == "a+b"      # the group itself is its content
+    assert sl(prod.span) == "(a+b)*c"  # the group's parentheses belong to the product
+    assert sl(prod.left.span) == "a+b"  # the group itself is its content
     assert sl(root.rows[0][1].span) == "1"
     assert sl(root.rows[1][0].span) == "2"
     multi = "a +\n  foo(x,\n yy)"
     node = sfl.parse(multi).root.right
-    assert multi[node.span[0]:node.span[1]] == "foo(x,\n yy)"
-    assert multi[node.args[1].span[0]:node.args[1].span[1]] == "yy"
+    assert multi[node.span[0] : node.span[1]] == "foo(x,\n yy)"
+    assert multi[node.args[1].span[0] : node.args[1].span[1]] == "yy"
 
 
 def test_expression_helpers():
@@ -195,12 +207,47 @@ def test_expression_helpers():
 # --- round trip --------------------------------------------------------------------------------
 
 ROUND_TRIP = [
-    "1+2*3", "(1+2)*3", "2^3^2", "(2^3)^2", "-2^2", "(-2)^2", "2^-1", "a*-b", "a - -b",
-    "8/2/2", "8/(2/2)", "a-(b-c)", "a-(b+c)", "(a-b)+c", "a/(b*c)", "a*(b/c)", "-(a*b)",
-    "-(a+b)^2", "(-a)^-b^c", "a:b%c", "a%(b:c)", "(a+b)%c",
-    "0|-9.81", "a;b", "1;0|0;1", "(1|2)|3", "(1;2)|3", "1;(2|3)", "(1|2)*3", "-(1|2)",
-    "a^(1|2)", "f((1|2), 3)", "f(1|2, 3)", "f()", "f(g(h(x)), -y, 1e-3)",
-    "sin(x)^2 + cos(x)^2", "if(lt(a, b), a, b)", "1.5e+3*x_1 - .25", "3.", "--a", "+a",
+    "1+2*3",
+    "(1+2)*3",
+    "2^3^2",
+    "(2^3)^2",
+    "-2^2",
+    "(-2)^2",
+    "2^-1",
+    "a*-b",
+    "a - -b",
+    "8/2/2",
+    "8/(2/2)",
+    "a-(b-c)",
+    "a-(b+c)",
+    "(a-b)+c",
+    "a/(b*c)",
+    "a*(b/c)",
+    "-(a*b)",
+    "-(a+b)^2",
+    "(-a)^-b^c",
+    "a:b%c",
+    "a%(b:c)",
+    "(a+b)%c",
+    "0|-9.81",
+    "a;b",
+    "1;0|0;1",
+    "(1|2)|3",
+    "(1;2)|3",
+    "1;(2|3)",
+    "(1|2)*3",
+    "-(1|2)",
+    "a^(1|2)",
+    "f((1|2), 3)",
+    "f(1|2, 3)",
+    "f()",
+    "f(g(h(x)), -y, 1e-3)",
+    "sin(x)^2 + cos(x)^2",
+    "if(lt(a, b), a, b)",
+    "1.5e+3*x_1 - .25",
+    "3.",
+    "--a",
+    "+a",
     "euler(r, v, dt) ; 2 | 3 ; 4",
 ]
 
@@ -230,31 +277,35 @@ def test_structural_equality_ignores_spans():
 
 # --- equations -------------------------------------------------------------------------------
 
+
 def test_equation_parses():
     eq = sfl.parse_equation("  vel = a + 1")
     assert eq.lhs == "vel"
-    assert eq.text[eq.lhs_span[0]:eq.lhs_span[1]] == "vel"
+    assert eq.text[eq.lhs_span[0] : eq.lhs_span[1]] == "vel"
     assert shape_of(eq.rhs.root) == ("+", "a", 1.0)
     assert eq.rhs.text == eq.text
-    assert eq.text[eq.rhs.root.span[0]:eq.rhs.root.span[1]] == "a + 1"
+    assert eq.text[eq.rhs.root.span[0] : eq.rhs.root.span[1]] == "a + 1"
     eq2 = sfl.parse_equation("r=euler(r,v,dt)")
     assert eq2.lhs == "r" and shape_of(eq2.rhs.root) == ("euler()", "r", "v", "dt")
     eq3 = sfl.parse_equation("g = 0|-9.81")
     assert shape_of(eq3.rhs.root) == ("T", (0.0,), (("neg", 9.81),))
 
 
-@pytest.mark.parametrize("text, start, end, message", [
-    ("a+b = c", 0, 3, "left-hand side of an equation must be a single"),
-    ("  2x = 1", 2, 4, "left-hand side of an equation must be a single"),
-    ("f(x) = 1", 0, 4, "left-hand side of an equation must be a single"),
-    ("x = y = z", 6, 7, "exactly one '='"),
-    ("x == y", 3, 4, "exactly one '='"),
-    ("= 3", 0, 1, "nothing on the left"),
-    ("   = 3", 3, 4, "nothing on the left"),
-    ("x + 1", 0, 5, "needs '='"),
-    ("x =", 2, 3, "unexpected end"),
-    ("x = a +* b", 7, 8, "unexpected '*'"),
-])
+@pytest.mark.parametrize(
+    "text, start, end, message",
+    [
+        ("a+b = c", 0, 3, "left-hand side of an equation must be a single"),
+        ("  2x = 1", 2, 4, "left-hand side of an equation must be a single"),
+        ("f(x) = 1", 0, 4, "left-hand side of an equation must be a single"),
+        ("x = y = z", 6, 7, "exactly one '='"),
+        ("x == y", 3, 4, "exactly one '='"),
+        ("= 3", 0, 1, "nothing on the left"),
+        ("   = 3", 3, 4, "nothing on the left"),
+        ("x + 1", 0, 5, "needs '='"),
+        ("x =", 2, 3, "unexpected end"),
+        ("x = a +* b", 7, 8, "unexpected '*'"),
+    ],
+)
 def test_equation_errors(text, start, end, message):
     with pytest.raises(sfl.SFLSyntaxError) as info:
         sfl.parse_equation(text)
@@ -279,29 +330,33 @@ def test_equation_not_text():
 
 # --- syntax errors carry positions and render a caret ---------------------------------------
 
+
 def line_col(text, pos):
     line = text.count("\n", 0, pos) + 1
     col = pos - (text.rfind("\n", 0, pos) + 1)
     return line, col
 
 
-@pytest.mark.parametrize("text, start, end, message, hint", [
-    ("a + * b", 4, 5, "unexpected '*'", "expected a value"),
-    ("sin(a))", 6, 7, "unexpected ')'", "no matching '('"),
-    ("(a + b", 0, 1, "'(' is never closed", "add the missing ')'"),
-    ("f(a, (b + c)", 1, 2, "'(' is never closed", "add the missing ')'"),
-    ("a b", 2, 3, "unexpected name 'b'", "operator between them"),
-    ("2 3", 2, 3, "unexpected number '3'", "operator between them"),
-    ("a # b", 2, 3, "unexpected character '#'", "'#' is not part of SFL"),
-    ("a < b", 2, 3, "unexpected character '<'", "lt()"),
-    ("a+", 1, 2, "unexpected end of the text", "expected a value"),
-    ("", 0, 1, "empty expression", None),
-    ("   ", 0, 1, "empty expression", None),
-    ("a,b", 1, 2, "unexpected ','", None),
-    ("x é", 2, 3, "unexpected character 'é'", None),
-    ("a +\n  * b", 6, 7, "unexpected '*'", None),
-    ("f(1,\n  2,,3)", 9, 10, "unexpected ','", None),
-])
+@pytest.mark.parametrize(
+    "text, start, end, message, hint",
+    [
+        ("a + * b", 4, 5, "unexpected '*'", "expected a value"),
+        ("sin(a))", 6, 7, "unexpected ')'", "no matching '('"),
+        ("(a + b", 0, 1, "'(' is never closed", "add the missing ')'"),
+        ("f(a, (b + c)", 1, 2, "'(' is never closed", "add the missing ')'"),
+        ("a b", 2, 3, "unexpected name 'b'", "operator between them"),
+        ("2 3", 2, 3, "unexpected number '3'", "operator between them"),
+        ("a # b", 2, 3, "unexpected character '#'", "'#' is not part of SFL"),
+        ("a < b", 2, 3, "unexpected character '<'", "lt()"),
+        ("a+", 1, 2, "unexpected end of the text", "expected a value"),
+        ("", 0, 1, "empty expression", None),
+        ("   ", 0, 1, "empty expression", None),
+        ("a,b", 1, 2, "unexpected ','", None),
+        ("x é", 2, 3, "unexpected character 'é'", None),
+        ("a +\n  * b", 6, 7, "unexpected '*'", None),
+        ("f(1,\n  2,,3)", 9, 10, "unexpected ','", None),
+    ],
+)
 def test_syntax_errors(text, start, end, message, hint):
     with pytest.raises(sfl.SFLSyntaxError) as info:
         sfl.parse(text)
