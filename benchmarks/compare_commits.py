@@ -2,7 +2,8 @@
 
 Checks out ``--base`` (default ``HEAD~1``) into a temporary git worktree and runs
 ``tgv_throughput.py`` on the validated Taylor-Green scene there and in this tree, alternating
-the two ``--rounds`` times so that machine noise falls on both alike. Prints the median
+the two ``--rounds`` times (base first in even rounds, head first in odd ones) so that
+machine noise and order effects fall on both alike. Prints the median
 microseconds per particle-step of each and their ratio (this tree / base; below 1 is faster),
 and saves benchmarks/results/compare_commits.json.
 
@@ -82,7 +83,8 @@ def main() -> None:
         )
         try:
             for k in range(args.rounds):
-                for label, tree in (("base", base), ("head", ROOT)):
+                order = (("base", base), ("head", ROOT))
+                for label, tree in order if k % 2 == 0 else order[::-1]:  # ABBA: no order bias
                     rev = base_rev if label == "base" else f"{head_rev} + working tree"
                     print(f"round {k + 1}, {label} ({rev})", flush=True)
                     for row in throughput(tree, f"compare_{label}", args):

@@ -196,6 +196,11 @@ class Runner:
                     f"-o {self.out_dir}?)"
                 )
             payload, attrs = read_checkpoint(h5)
+            slots = np.shape(payload.get("alive", ()))[:1]
+            if self.plan.population and slots and slots[0] > self.plan.capacity:
+                # the run had outgrown its slots: continue with as many
+                self.scene = self.scene.with_capacity(int(slots[0]))
+                self.program, self.plan = self.scene.program, self.scene.plan
             state = self.restore(payload)
             self.store = H5Store(h5, "a")
             self.store.truncate_after(int(payload["index"]))

@@ -239,3 +239,13 @@ def test_float32_runs_come_and_go_like_float64():
     np.testing.assert_array_equal(living(single, "id"), living(double, "id"))
     np.testing.assert_allclose(living(single, "r"), living(double, "r"), atol=1e-5)
     np.testing.assert_allclose(living(single, "w"), living(double, "w"), rtol=1e-5)
+
+
+def test_a_run_that_grew_resumes_with_its_slots(tmp_path):
+    whole = scene_from().run(tmp_path / "whole")
+    part = scene_from()
+    part.run(tmp_path / "part", max_frames=2)  # grows in its second frame
+    resumed = scene_from().run(tmp_path / "part", resume=True)
+    assert resumed.state.alive.shape == whole.state.alive.shape
+    for name in ("id", "r", "age", "w"):
+        np.testing.assert_array_equal(living(resumed.state, name), living(whole.state, name))
