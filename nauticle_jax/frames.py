@@ -13,6 +13,14 @@ the last step of a frame is shortened to reach the output time, as in the origin
 
 No host sync happens inside a frame. Each frame also returns whether every carried value
 stayed finite and whether a fixed-capacity buffer overflowed; the host checks these once.
+
+:class:`FrameRunner` is the one frame machinery of every caller: ``run`` and ``sweep`` run
+its frames, ``Rollout`` (and so ``fit``) its :meth:`FrameRunner.prepare` and
+:meth:`FrameRunner.stepper` inside a scan of its own shape (records, checkpoints, windows).
+What happens when the neighbour list or the particle slots overflow is its ``on_overflow``
+policy: ``"grow"`` (the run loop reallocates and redoes the frame) or ``"raise"`` (sweeps and
+rollouts, whose shapes are fixed: :func:`check_capacity` raises a
+:class:`~nauticle_jax.errors.CapacityError`). No caller can skip the check.
 """
 
 from __future__ import annotations
@@ -26,12 +34,35 @@ import numpy as np
 
 from sfl.evaluator import evaluate_expression
 
-from . import xla
+from . import population, xla
 from .context import SceneContext
+from .errors import CapacityError
 from .program import Program
 from .state import State
 
 MAX_STEPS_PER_FRAME = 10_000_000  # variable-dt guard against a time step that collapses
+POLICIES = ("grow", "raise")
+NEIGHBOURS_MESSAGE = "the neighbour list overflowed in"
+
+
+def check_capacity(
+    who: str, advice: str, neighbours_overflowed, needed, slots: int, neighbour_capacity: int | None
+) -> None:
+    """Raise a :class:`CapacityError` if a frame ran out of particle slots or neighbour room.
+
+    ``who`` names the caller ("a sweep", "a rollout"); ``needed`` is the most slots a step
+    wanted (None without sinks or emitters); ``advice`` says how to give the list more room.
+    Host side (also the target of the rollout's ``jax.debug.callback``).
+    """
+    if needed is not None and int(np.max(np.asarray(needed))) > slots:
+        raise CapacityError(population.slots_message(who, slots, int(np.max(needed))))
+    if bool(np.any(np.asarray(neighbours_overflowed))):
+        room = f" ({neighbour_capacity} neighbours per particle)" if neighbour_capacity else ""
+        raise CapacityError(
+            f"{NEIGHBOURS_MESSAGE} {who}{room}: particles came closer than the list allows, so "
+            f"its results would use an incomplete list and none is returned; {who} cannot "
+            f"reallocate (its shapes are fixed): {advice}"
+        )
 
 
 def output_times(simulated_time: float, print_interval: float, start: float = 0.0) -> list[float]:
@@ -159,31 +190,82 @@ def all_finite(program: Program, state: State) -> jax.Array:
     return ok
 
 
-class FrameRunner:
-    """Builds the jitted frame function of a program and runs frames on the host."""
+@dataclass
+class Frame:
+    """What every step of a frame shares, computed once before its time loop (traced)."""
 
-    def __init__(self, program: Program, steps_per_frame: int | None = None, padded: bool = False):
+    state: State  # the frame's start state, its neighbour list rebuilt
+    frozen: dict  # fields no equation writes
+    constants: dict  # every constant's value
+    presets: object  # pair data valid for the whole frame (fixed particles), or None
+
+
+class FrameRunner:
+    """The frame machinery of a program (see the module docstring) and its host loop.
+
+    ``on_overflow`` is ``"grow"`` (the caller reallocates and redoes the frame: the run
+    loop) or ``"raise"`` (:meth:`run_frame` raises; sweeps and rollouts).
+    """
+
+    def __init__(
+        self,
+        program: Program,
+        steps_per_frame: int | None = None,
+        padded: bool = False,
+        on_overflow: str = "grow",
+    ):
+        if on_overflow not in POLICIES:
+            raise ValueError(f"on_overflow is one of {POLICIES}, not {on_overflow!r}")
         self.program = program
         self.plan = program.plan
         self.recorder = Recorder(program)
         self.rows = steps_per_frame or 256
         self.padded = padded
+        self.on_overflow = on_overflow
         self._fixed = xla.jit(self._frame_fixed)
         self._variable = xla.jit(self._frame_variable)
 
     # --- traced frame functions ------------------------------------------------------------
-    def _setup(self, params, state, rows: int):
-        """What every step of a frame shares, computed once before its time loop."""
+    def prepare(self, params, state: State) -> Frame:
+        """The start of a frame: rebuild the neighbour list, compute what every step shares."""
         prog = self.program
         frozen = prog.frozen(params)
         consts = prog.constants(params)
         state = self._frame_start(state, frozen)
         presets = prog.pair_presets(params, state, frozen, consts)
-        return state, frozen, consts, presets, self.recorder.empty(params, state, frozen, rows)
+        return Frame(state, frozen, consts, presets)
+
+    def stepper(self, params, frame: Frame, differentiable: bool = False):
+        """``step(state, dt, write_case) -> state``: one step of the frame (traced)."""
+        prog = self.program
+
+        def step(state, dt, write_case=None):
+            return prog.step(
+                params,
+                state,
+                dt,
+                write_case,
+                frozen=frame.frozen,
+                constants=frame.constants,
+                presets=frame.presets,
+                differentiable=differentiable,
+            )
+
+        return step
+
+    def overflow(self, state: State) -> tuple:
+        """(neighbour list overflowed, most particle slots a step needed or None) (traced)."""
+        return self._overflow(state), state.counters.get(population.NEEDED)
+
+    def _setup(self, params, state, rows: int):
+        frame = self.prepare(params, state)
+        bufs = self.recorder.empty(params, frame.state, frame.frozen, rows)
+        return frame, bufs
 
     def _frame_fixed(self, params, state, dts, active, t_end):
         prog = self.program
-        state, frozen, consts, presets, bufs = self._setup(params, state, dts.shape[0])
+        frame, bufs = self._setup(params, state, dts.shape[0])
+        state, frozen, step = frame.state, frame.frozen, self.stepper(params, frame)
         n_active = jnp.sum(active)
 
         def body(carry, x):
@@ -193,7 +275,7 @@ class FrameRunner:
 
             def advance(operand):
                 s, b = operand
-                s = prog.step(params, s, dt, last, frozen=frozen, constants=consts, presets=presets)
+                s = step(s, dt, last)
                 b = self.recorder.record(b, params, s, frozen, last)
                 return s, b
 
@@ -212,7 +294,8 @@ class FrameRunner:
 
     def _frame_variable(self, params, state, t_end, rows_hint):
         prog = self.program
-        state, frozen, consts, presets, bufs = self._setup(params, state, rows_hint.shape[0])
+        frame, bufs = self._setup(params, state, rows_hint.shape[0])
+        state, frozen, step = frame.state, frame.frozen, self.stepper(params, frame)
         t_end = jnp.asarray(t_end, prog.dtype)
 
         def cond(carry):
@@ -226,9 +309,7 @@ class FrameRunner:
             printing = dt_cur >= to_next - dt_cur / 1e4
             dt_use = jnp.where(printing, to_next, dt_cur)
             wc = printing.astype(prog.dtype)
-            new = prog.step(
-                params, state, dt_use, wc, frozen=frozen, constants=consts, presets=presets
-            )
+            new = step(state, dt_use, wc)
             new = new.replace(time=jnp.where(printing, t_end, new.time))
             bufs = self.recorder.record(bufs, params, new, frozen, wc)
             stuck = ~(dt_use > 0)
@@ -279,5 +360,15 @@ class FrameRunner:
                 self.rows = max(counts) * 2  # output buffer too small: redo with more rows
             steps = int(out[0].step - state.step)
         new_state, bufs, finite, overflow = out
+        if self.on_overflow == "raise":
+            self.check(new_state, "a run")
         records = [np.asarray(buf)[: int(count)] for buf, count in bufs]
         return FrameResult(new_state, bool(finite), bool(overflow), records, steps)
+
+    def check(self, state: State, who: str, advice: str = "raise domain.skin") -> None:
+        """Host side: raise if ``state``'s frame overflowed (see :func:`check_capacity`)."""
+        neighbours, needed = self.overflow(state)
+        nl = state.neighbours
+        check_capacity(
+            who, advice, neighbours, needed, self.plan.capacity, None if nl is None else nl.capacity
+        )

@@ -20,11 +20,13 @@ same in every mode.
 ``window=W`` stops gradients at the state every ``W`` records (truncated backpropagation),
 which keeps gradients of long chaotic rollouts bounded.
 
-A rollout cannot grow its neighbour list (shapes are fixed inside ``jax.grad``), so it
-checks the list's overflow flag at the end of every evaluation: if the list ran out of
-room, no value or gradient is returned but a :class:`~nauticle_jax.errors.CapacityError`
-is raised (inside a user's ``jax.jit`` it arrives as a ``JaxRuntimeError`` carrying the
-same message). ``neighbour_capacity=K`` allocates K neighbours per particle.
+The steps are those of the run loop (:class:`~nauticle_jax.frames.FrameRunner`'s
+``prepare`` and ``stepper``, with its ``"raise"`` overflow policy). A rollout cannot grow its
+neighbour list or its particle slots (shapes are fixed inside ``jax.grad``), so it checks
+both at the end of every evaluation: if either ran out, no value or gradient is returned but
+a :class:`~nauticle_jax.errors.CapacityError` is raised (inside a user's ``jax.jit`` it
+arrives as a ``JaxRuntimeError`` carrying the same message). ``neighbour_capacity=K``
+allocates K neighbours per particle.
 """
 
 from __future__ import annotations
@@ -41,22 +43,12 @@ import numpy as np
 
 from sfl import Expression, parse
 
-from . import population, xla
+from . import xla
 from .errors import CapacityError, GradientError
+from .frames import NEIGHBOURS_MESSAGE, FrameRunner, check_capacity
 
-OVERFLOW_MESSAGE = "the neighbour list of the rollout overflowed"
 SLOTS_MESSAGE = "the particle slots ran out"
-
-
-def raise_on_overflow(flag, capacity: int) -> None:
-    """Host side of the rollout's overflow check (see the module docstring)."""
-    if bool(flag):
-        raise CapacityError(
-            f"{OVERFLOW_MESSAGE} ({capacity} neighbours per particle): particles came closer "
-            "than the list allows, so its values and gradients would use an incomplete list "
-            "and none is returned. Give more room with Rollout(..., neighbour_capacity=K), "
-            f"e.g. K = {2 * capacity}, or a larger domain.skin"
-        )
+ADVICE = "give it more room with Rollout(..., neighbour_capacity=K) or a larger domain.skin"
 
 
 def fixed_dt_form(scene, dt: float):
@@ -82,19 +74,13 @@ def _float_leaves_stop(state):
     )
 
 
-def raise_out_of_slots(needed, capacity: int) -> None:
-    """Host side of the rollout's particle-slot check."""
-    if int(needed) > capacity:
-        raise CapacityError(population.slots_message("a rollout", capacity, int(needed)))
-
-
 @contextlib.contextmanager
 def overflow_as_capacity_error():
     """Turn the overflow check's error from inside compiled code back into a CapacityError."""
     try:
         yield
     except jax.errors.JaxRuntimeError as err:
-        found = re.search(f"({OVERFLOW_MESSAGE}|{SLOTS_MESSAGE})[^\n]*", str(err))
+        found = re.search(f"({NEIGHBOURS_MESSAGE}|{SLOTS_MESSAGE})[^\n]*", str(err))
         if found is None:
             raise
         raise CapacityError(found.group(0)) from None
@@ -168,6 +154,7 @@ class Rollout:
                 nl.ghost_capacity,
                 nl.cell_capacity,
             )
+        self.frames = FrameRunner(scene.program, on_overflow="raise")
         self._fn = xla.jit(self._run)
 
     def initial_state(self, params):
@@ -184,22 +171,12 @@ class Rollout:
     def _run(self, params, state=None):
         prog = self.scene.program
         state = self.initial_state(params) if state is None else state
-        frozen = prog.frozen(params)
-        consts = prog.constants(params)
-        presets = prog.pair_presets(params, state, frozen, consts)
+        frame = self.frames.prepare(params, state)
+        state, step = frame.state, self.frames.stepper(params, frame, differentiable=True)
         dt = jnp.asarray(self.dt, prog.dtype)
 
         def one_step(s, _):
-            return prog.step(
-                params,
-                s,
-                dt,
-                None,
-                frozen=frozen,
-                constants=consts,
-                presets=presets,
-                differentiable=True,
-            ), None
+            return step(s, dt), None
 
         if self.checkpoint == "step":
             one_step = jax.checkpoint(one_step)
@@ -226,12 +203,16 @@ class Rollout:
         else:
             state, ys = jax.lax.scan(block, state, None, length=self.records)
         # every evaluation checks the particle slots and the neighbour list (module doc)
-        if population.NEEDED in state.counters:
-            check = functools.partial(raise_out_of_slots, capacity=prog.plan.capacity)
-            jax.debug.callback(check, state.counters[population.NEEDED])
-        if state.neighbours is not None:
-            check = functools.partial(raise_on_overflow, capacity=state.neighbours.capacity)
-            jax.debug.callback(check, state.neighbours.did_overflow)
+        neighbours, needed = self.frames.overflow(state)
+        nl = state.neighbours
+        check = functools.partial(
+            check_capacity,
+            "a rollout",
+            ADVICE,
+            slots=prog.plan.capacity,
+            neighbour_capacity=None if nl is None else nl.capacity,
+        )
+        jax.debug.callback(check, neighbours, needed)
         return ys, state
 
     def _evaluate(self, params):

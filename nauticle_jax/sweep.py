@@ -29,8 +29,8 @@ from sfl import parse
 from sfl.errors import did_you_mean
 
 from . import population, xla
-from .errors import CapacityError, CaseError, StaticParameterError
-from .frames import FrameRunner, output_times
+from .errors import CaseError, StaticParameterError
+from .frames import FrameRunner, check_capacity, output_times
 from .state import State
 
 MEMORY_FRACTION = 0.25  # of the machine's available memory, for one chunk of runs
@@ -285,7 +285,7 @@ class _BatchRunner:
         self.plan = scene.plan
         self.exprs = exprs
         self.times = times
-        self.frames = FrameRunner(self.prog)
+        self.frames = FrameRunner(self.prog, on_overflow="raise")
         nl_axis = 0 if self.plan.r_assigned else None
         self.state_axes = jax.tree_util.tree_map(lambda _: 0, scene.state.replace(neighbours=None))
         self.state_axes = self.state_axes.replace(neighbours=nl_axis)
@@ -347,17 +347,15 @@ class _BatchRunner:
         for t_end in self.times:
             states, finite, overflow = frame_fn(params, states, t, t_end)
             needed = states.counters.get(population.NEEDED)
-            if needed is not None and int(np.max(_gather(needed))) > self.plan.capacity:
-                raise CapacityError(
-                    population.slots_message(
-                        "a sweep", self.plan.capacity, int(np.max(_gather(needed)))
-                    )
-                )
-            if bool(np.any(np.asarray(overflow))):
-                raise CapacityError(
-                    "a neighbour list overflowed during the sweep; sweeps of moving particles "
-                    "cannot reallocate per run: raise domain.skin or run the values one by one"
-                )
+            nl = self.scene.state.neighbours
+            check_capacity(
+                "a sweep",
+                "raise domain.skin or run the values one by one",
+                _gather(overflow),
+                None if needed is None else _gather(needed),
+                self.plan.capacity,
+                None if nl is None else nl.capacity,
+            )
             bad |= ~_gather(finite)
             values = evaluate(params, states)
             for o in self.exprs:

@@ -176,7 +176,7 @@ def test_a_rollout_whose_neighbour_list_overflows_raises_instead_of_returning_a_
     # 4 neighbours per particle where the scene has ~28: the list is incomplete from the start
     roll = Rollout(tgv, steps=5, observables={"E": ENERGY}, dt=5e-4, neighbour_capacity=4)
     assert roll.neighbours.capacity == 4
-    with pytest.raises(nj.CapacityError, match="neighbour list of the rollout overflowed"):
+    with pytest.raises(nj.CapacityError, match="neighbour list overflowed in a rollout"):
         roll(tgv.params)
     with pytest.raises(nj.CapacityError, match="Rollout\\(..., neighbour_capacity=K\\)"):
         jax.grad(lambda p: roll(p)["E"][-1])(tgv.params)
