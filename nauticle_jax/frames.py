@@ -337,6 +337,7 @@ class FrameRunner:
     def run_frame(self, params, state: State, t_start: float, t_end: float) -> FrameResult:
         """Advance ``state`` from t_start to t_end (host floats) in one jitted call."""
         if self.plan.dt_mode == "fixed":
+            assert self.plan.dt is not None  # a fixed-dt plan always has its step
             dts = fixed_steps(t_start, t_end, self.plan.dt)
             n = len(dts)
             size = max(self.rows, n) if self.padded else n

@@ -137,6 +137,7 @@ class Runner:
         return out
 
     def _vtk_name(self, index: int) -> Path:
+        assert self.out_dir is not None  # only runs with an output folder write frames
         return self.out_dir / f"step_{index:0{self.plan.file_name_digits}d}.vtk"
 
     def _write_frame(self, index: int, state: State) -> None:
@@ -159,6 +160,7 @@ class Runner:
                 alive=alive,
             )
         if self.hdf5:
+            assert self.store is not None  # opened by _open whenever hdf5 is on
             self.store.append_frame(
                 index, float(state.time), int(state.step), fields, variables, alive
             )
@@ -180,6 +182,7 @@ class Runner:
             "counters": st.counters,
             "params": {k: np.asarray(v) for k, v in _host(self.params).items()},
         }
+        assert self.store is not None  # opened by _open whenever hdf5 is on
         self.store.save_checkpoint(payload)
 
     def _open(self, resume: bool) -> tuple[State, int]:
@@ -268,7 +271,7 @@ class Runner:
     # --- the loop ---------------------------------------------------------------------------
     def _frame_runner(self, t0: float, times: list[float]) -> FrameRunner:
         """The frame program for this schedule (one per scene and shape: runs reuse it)."""
-        key = ("variable",)
+        key: tuple = ("variable",)
         if self.plan.dt_mode == "fixed" and times:
             starts = [t0] + times[:-1]
             counts = [len(fixed_steps(a, b, self.plan.dt)) for a, b in zip(starts, times)]
@@ -282,7 +285,7 @@ class Runner:
             )
         return cache[key]
 
-    def diagnose(self, start: State, t_start: float, t_end: float) -> tuple:
+    def diagnose(self, start: State, t_start: float, t_end: float) -> tuple | None:
         """Replay a frame step by step to find the first non-finite value."""
         prog = self.program
         step = xla.jit(lambda p, s, dt, wc: prog.step(p, s, dt, wc))
@@ -351,8 +354,9 @@ class Runner:
                             f"{MAX_REALLOCATIONS} times in the frame ending at t = {t_end:g}; "
                             "particles are clumping, which usually means the scene is unstable"
                         )
-                    if self._out_of_slots(res):
-                        state = self._grow(state, population.capacity_needed(res.state))
+                    needed = population.capacity_needed(res.state)
+                    if needed is not None and self._out_of_slots(res):
+                        state = self._grow(state, needed)
                     else:
                         state = self.program.interactions.reallocate(
                             state, self.program.all_fields(self.params, state)
@@ -426,7 +430,7 @@ class Runner:
 
     def _diverged(self, start: State, t_start: float, t_end: float, res) -> None:
         found = self.diagnose(start, t_start, t_end)
-        saved = str(self.out_dir / H5_NAME) if self.hdf5 else None
+        saved = str(self.out_dir / H5_NAME) if self.hdf5 and self.out_dir else None
         if found is not None:
             step, time, name, particle, detail = found
             raise DivergenceError(step, time, name, particle, detail, saved=saved)

@@ -243,8 +243,8 @@ def sweep(
         from jax.sharding import Mesh
 
         mesh = Mesh(np.array(devices), ("sweep",))
-    finals = {o: [] for o in outputs}
-    hist = {o: [] for o in outputs}
+    finals: dict[str, list[np.ndarray]] = {o: [] for o in outputs}
+    hist: dict[str, list[np.ndarray]] = {o: [] for o in outputs}
     diverged = []
     chunks = 0
     for lo in range(0, runs, size):
