@@ -681,3 +681,51 @@ def test_console_divergence_exits_3_and_keeps_frames(tmp_path):
     assert (out / "step_0001.vtk").is_file()  # the frame at t = 0.05 was good
     assert (out / "scene.h5").is_file()
     assert str(out / "scene.h5") in err
+
+
+# --- iterate blocks, sinks and emitters ---------------------------------------------------------
+
+ITERATE = """      - decay: y = euler(y, -k*y, dt)
+      - iterate:
+          name: relax
+          max_iterations: 5
+          until: lt(fmax(abs(y - y)), 1)
+          equations:
+            - half: y = y/2
+"""
+
+
+def test_iterate_block_whose_condition_is_per_particle(tmp_path, capsys):
+    path = write_scene(tmp_path, "      - decay: y = euler(y, -k*y, dt)\n",
+                       ITERATE.replace("lt(fmax(abs(y - y)), 1)", "lt(y, 1)"))
+    err = check_fails(capsys, path)
+    assert "the 'until' condition of an iterate block must be one value" in err
+    assert f"{EQ}[2].iterate.until" in err
+    assert_caret(err, "lt(y, 1)", "lt")
+
+
+def test_iterate_block_with_an_unknown_key(tmp_path, capsys):
+    path = write_scene(tmp_path, "      - decay: y = euler(y, -k*y, dt)\n",
+                       ITERATE.replace("max_iterations: 5", "max_iteration: 5"))
+    err = check_fails(capsys, path)
+    assert "unknown key 'max_iteration'" in err and "did you mean 'max_iterations'" in err
+
+
+def test_emitter_initializer_names_an_unknown_field(tmp_path, capsys):
+    path = write_scene(tmp_path, "  parameter_space:\n", """  emitter:
+    condition: lt(T, 0.05)
+    grid: {gid: 1, gpos: 2, gsize: 1, gip_dist: 1/8}
+    initializer:
+      z: 1
+  parameter_space:
+""")
+    err = check_fails(capsys, path)
+    assert "unknown key 'z'" in err and "simulation.emitter.initializer.z" in err
+
+
+def test_sink_condition_with_an_unknown_symbol(tmp_path, capsys):
+    path = write_scene(tmp_path, "  parameter_space:\n",
+                       "  sink:\n    condition: gt(r, xmax)\n  parameter_space:\n")
+    err = check_fails(capsys, path)
+    assert "'xmax' is not defined" in err
+    assert_caret(err, "gt(r, xmax)", "xmax")
