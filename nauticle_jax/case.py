@@ -12,8 +12,11 @@ Extensions to the original schema (documented in the README): ``domain.skin``,
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal, overload
 
 from sfl import Equation, Expression, SFLError, parse, parse_equation
 from sfl.errors import did_you_mean
@@ -292,8 +295,8 @@ class _Reader:
         self,
         node: YNode | None,
         path: str,
-        allowed: dict[str, str | None],
-        repeatable: set[str] = frozenset(),
+        allowed: Mapping[str, str | None],
+        repeatable: AbstractSet[str] = frozenset(),
     ) -> YMap:
         """Check ``node`` is a mapping whose keys are all in ``allowed`` (name -> None, or why not)."""
         if not isinstance(node, YMap):
@@ -468,6 +471,16 @@ def _iterate_block(reader: _Reader, node, path: str) -> IterateDecl:
     )
 
 
+@overload
+def _equations(reader: _Reader, node, path, nested: Literal[True]) -> tuple[EquationDecl, ...]: ...
+
+
+@overload
+def _equations(
+    reader: _Reader, node, path, nested: bool = False
+) -> tuple[EquationDecl | IterateDecl, ...]: ...
+
+
 def _equations(
     reader: _Reader, node, path, nested: bool = False
 ) -> tuple[EquationDecl | IterateDecl, ...]:
@@ -500,8 +513,8 @@ def _equations(
                     "an iterate block takes no 'condition'; put conditions on its equations"
                 )
             block = _iterate_block(reader, item.get("iterate"), f"{sub}.iterate")
-            for j, eq in enumerate(block.equations):
-                claim(eq.name, i, item, f"{sub}.iterate.equations[{j}]")
+            for j, inner in enumerate(block.equations):
+                claim(inner.name, i, item, f"{sub}.iterate.equations[{j}]")
             claim(block.name, i, item, sub)
             out.append(block)
             continue
@@ -583,11 +596,14 @@ def _domain(reader: _Reader, node, path) -> DomainDecl:
                 "boundary, each with one component per axis",
             )
     skin = m.get("skin")
+    cell_size, minimum, maximum, boundary = (
+        reader.sfl(m.get(k), f"{path}.{k}") for k in ("cell_size", "minimum", "maximum", "boundary")
+    )
     return DomainDecl(
-        *(
-            reader.sfl(m.get(k), f"{path}.{k}")
-            for k in ("cell_size", "minimum", "maximum", "boundary")
-        ),
+        cell_size,
+        minimum,
+        maximum,
+        boundary,
         skin=None if skin is None else reader.sfl(skin, f"{path}.skin"),
         at=reader.at(m, path),
     )
@@ -801,7 +817,9 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
         taken,
         "a variable",
     )
-    domain, grids, capacity = None, (), None
+    domain: DomainDecl | None = None
+    grids: tuple[GridDecl, ...] = ()
+    capacity: Text | None = None
     ps_node = ws.get("particle_system")
     if ps_node is not None:
         ps_path = "simulation.case.workspace.particle_system"

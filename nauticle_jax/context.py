@@ -13,6 +13,8 @@ from sfl.ast import Name
 from sfl.errors import SFLArgumentError, UnknownSymbolError, did_you_mean
 from sfl.registry import Registry
 
+from .state import State
+
 
 class SceneContext(Context):
     """Resolves fields, variables, constants and built-in symbols for one step.
@@ -52,6 +54,10 @@ class SceneContext(Context):
         self.interactions = interactions
         self.symmetric = symmetric or {}
         self._draws = 0
+        # set by Program.equations for the step being traced (see nauticle_jax.program)
+        self.state: State | None = None
+        self.write_case: Any = None
+        self.counters: dict[str, jax.Array] = {}
 
     def symbol(self, name: str, node: Name) -> Val:
         if name in self.fields:

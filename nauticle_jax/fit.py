@@ -220,7 +220,7 @@ def fit(
     scene = _scene_with_leaves(scene, names)
     params0 = dict(scene.params)
     dtype = scene.program.dtype
-    start = {n: float(np.asarray(params0[n]) if initial[n] is None else initial[n]) for n in names}
+    start = {n: float(np.asarray(params0[n]) if (v := initial[n]) is None else v) for n in names}
     log_scale = {n: start[n] > 0 for n in names}
     if dt is None and scene.plan.dt_mode == "variable":
         Rollout(scene, steps=1, observables=[observable])  # raises the variable-dt advice

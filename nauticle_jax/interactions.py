@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import cast
 
 import jax
 import jax.numpy as jnp
@@ -171,7 +172,8 @@ def interaction_radius(plan, constant_values: dict, registry: Registry) -> tuple
             val = evaluate_expression(
                 need.radius_expression(), host, where=f"the radius of {need.function}"
             )
-            radii.append(float(np.max(val.static)))
+            # cast only for the checker: a non-static radius (None) fails in float() as before
+            radii.append(float(np.max(cast(np.ndarray, val.static))))
         else:
             unknown.append(need.radius_text)
     cell = min(plan.cell_size)
@@ -227,7 +229,7 @@ class Interactions:
         self.asymmetric = {f.name for f in plan.fields if not f.symmetric}
         self._r0 = np.asarray(initial_positions, dtype=dtype).reshape(len(initial_positions), -1)
         self._alive0 = None if initial_alive is None else np.asarray(initial_alive, bool)
-        self._initial = None
+        self._initial: nb.NeighbourList | None = None
 
     @classmethod
     def for_scene(cls, plan, setup, registry: Registry, initial_values: dict) -> Interactions:

@@ -406,11 +406,11 @@ def _jaxmd_points(spec: NeighbourSpec, r, alive, ghost_src, ghost_sign, ghost_of
     # index ordered as jax-md's hash: axis 0 fastest)
     rank = jnp.cumsum(parked.astype(jnp.int32)) - 1
     flat_cell = jnp.mod(jnp.maximum(rank, 0), int(np.prod(lay.cells)))
-    coords = []
+    parts = []
     for cells_a in lay.cells:
-        coords.append(jnp.mod(flat_cell, cells_a))
+        parts.append(jnp.mod(flat_cell, cells_a))
         flat_cell = flat_cell // cells_a
-    coords = jnp.stack(coords, axis=1).astype(r.dtype)
+    coords = jnp.stack(parts, axis=1).astype(r.dtype)
     park = (coords + 0.5) * (box / jnp.asarray(lay.cells, r.dtype))
     x = jnp.where(parked[:, None], park, x)
     empty_rows = jnp.concatenate([~alive, jnp.ones((g,), bool)])  # only real alive rows are kept
@@ -472,8 +472,8 @@ def allocate(spec: NeighbourSpec, r, alive=None) -> NeighbourList:
     alive = _alive_mask(alive, n)
     lay = _layout(spec)
     mult = spec.capacity_multiplier
-    count, n_dead, filling = (np.asarray(v) for v in _measure(spec, r, alive))
-    count = int(count)
+    raw_count, n_dead, filling = (np.asarray(v) for v in _measure(spec, r, alive))
+    count = int(raw_count)
     n_slots = int(math.ceil(count * mult))
     n_ext = n + n_slots
     if lay.use_cells:

@@ -30,7 +30,7 @@ from sfl.registry import Registry
 from . import generation
 from .analysis import PairNeed
 from .analysis import analyse as analyse_expression
-from .case import BUILTIN_SYMBOLS, Case, Definition, IterateDecl, Located, Text
+from .case import BUILTIN_SYMBOLS, Case, Definition, DomainDecl, IterateDecl, Located, Text
 from .domain import BOUNDARY_KINDS, Domain
 from .hostcontext import HostContext, unit_vectors
 
@@ -408,8 +408,7 @@ def _check_order(variables: list[Definition], fields) -> None:
                 )
 
 
-def _domain(case: Case, host: HostContext) -> tuple[Domain, tuple[float, ...]]:
-    decl = case.domain
+def _domain(decl: DomainDecl, host: HostContext) -> tuple[Domain, tuple[float, ...]]:
     cell = np.asarray(host.evaluate(decl.cell_size), dtype=np.float64).reshape(-1)
     dim = cell.size
     if dim not in (1, 2, 3):
@@ -527,12 +526,15 @@ def make_plan(
     history: set[str] = set()
     kernels: set[str] = set()
     flags = {"random": False, "neighbours": False}
-    assignable = set(var_names) | set(field_names) | {"r"}
+    assignable = set(var_names) | set(field_names) | ({"r"} if case.domain is not None else set())
 
     def check_target(lhs, text, span, where):
         if lhs in assignable:
             return "position" if lhs == "r" else ("variable" if lhs in var_names else "field")
-        if lhs in const_names:
+        if lhs == "r":
+            msg = "'r' is the particle positions, but this scene has no particles"
+            hint = "add a particle_system with a domain and a grid"
+        elif lhs in const_names:
             msg = f"'{lhs}' is a constant and cannot be assigned"
             hint = "declare it under variables (global) or fields (per particle)"
         elif lhs in BUILTIN_SYMBOLS:
@@ -629,17 +631,17 @@ def make_plan(
     roots: set[str] = set()
     if case.domain is not None:
         d = case.domain
-        for t in (d.cell_size, d.minimum, d.maximum, d.boundary, d.skin):
-            if t is not None:
-                roots |= _names(t.expr)
+        for part in (d.cell_size, d.minimum, d.maximum, d.boundary, d.skin):
+            if part is not None:
+                roots |= _names(part.expr)
         for g in case.grids + tuple(g for e in case.emitters for g in e.grids):
-            for t in (g.gid, g.gpos, g.gsize, g.goffset, g.gip_dist):
-                if t is not None:
-                    roots |= _names(t.expr)
+            for part in (g.gid, g.gpos, g.gsize, g.goffset, g.gip_dist):
+                if part is not None:
+                    roots |= _names(part.expr)
         if case.capacity is not None:
             roots |= _names(case.capacity.expr)
-    for k, t in case.parameters.items():
-        if k != "run_simulation":
+    for key, t in case.parameters.items():
+        if key != "run_simulation":
             roots |= _names(t.expr)
     dt_def = next(v for v in variables if v.name == "dt")
     if dt_mode == "fixed":
@@ -690,7 +692,7 @@ def make_plan(
     n = 0
     if case.domain is not None:
         host.purpose = "the domain"
-        domain, cell_size = _domain(case, host)
+        domain, cell_size = _domain(case.domain, host)
         dim = domain.dim
         values_with_units = dict(values)
         values_with_units.update(unit_vectors(dim, np.float64))

@@ -11,7 +11,7 @@ through the scan.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import jax
 import jax.numpy as jnp
@@ -278,6 +278,8 @@ class Program:
     def adopt(self, state: State, params) -> State:
         """``state`` of the same scene with fewer particle slots, moved into this program's
         slots (the extra slots free; host side, e.g. after a run outgrew its capacity)."""
+        if state.alive is None:  # only scenes with particle slots (sinks, emitters) have a mask
+            raise CaseError("cannot move particle slots: the state has no alive mask")
         old = state.alive.shape[0]
         extra = self.n - old
         if extra < 0:
@@ -323,10 +325,13 @@ class Program:
     def target_shape(self, name: str, target: str) -> tuple[int, ...]:
         """The tensor shape of an assigned symbol."""
         if target == "position":
-            return position_tshape(self.plan.dim)
-        if target == "variable":
-            return self.plan.variable(name).tshape
-        return self.plan.field(name).tshape
+            # dim is None in a scene without particles: 'r' then has the shape (None,), which
+            # no value matches (the caller reports the mismatch)
+            return position_tshape(cast(int, self.plan.dim))
+        spec = self.plan.variable(name) if target == "variable" else self.plan.field(name)
+        if spec is None:  # make_plan's check_target gives these targets to declared names only
+            raise KeyError(f"'{name}' is not a {target} of this scene")
+        return spec.tshape
 
     def pair_presets(self, params, state: State, frozen=None, constants=None):
         """Pair data valid for a whole frame (particles that never move), or None."""
@@ -424,6 +429,7 @@ class Program:
         ctx._alive = alive
         ctx.builtins = self._builtins(ctx.state.replace(alive=alive), ctx.write_case)
         if ctx.interactions is not None:  # positions of new particles; the list is rebuilt
+            assert self.interactions is not None  # ctx.interactions comes from self.interactions
             ctx.interactions = self.interactions.after_assign(
                 ctx.interactions, "r", ctx.fields, alive
             )
@@ -510,6 +516,7 @@ class Program:
         else:
             ctx.variables[name] = new
         if ctx.interactions is not None:
+            assert self.interactions is not None  # ctx.interactions comes from self.interactions
             ctx.interactions = self.interactions.after_assign(
                 ctx.interactions, name, ctx.fields, ctx.alive()
             )
@@ -561,14 +568,17 @@ class Program:
         false = jnp.zeros((), bool)
         if differentiable:
 
-            def body(carry, _):
+            def scan_body(carry, _):
                 values, count, done = carry
                 new, ok = one_pass(values)
                 values = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), values, new)
                 return (values, count + (~done).astype(jnp.int32), done | ok), None
 
             (values, count, done), _ = jax.lax.scan(
-                body, (start, jnp.zeros((), jnp.int32), false), None, length=block.max_iterations
+                scan_body,
+                (start, jnp.zeros((), jnp.int32), false),
+                None,
+                length=block.max_iterations,
             )
         else:
 
@@ -576,13 +586,13 @@ class Program:
                 _, count, done = carry
                 return (~done) & (count < block.max_iterations)
 
-            def body(carry):
+            def loop_body(carry):
                 values, count, _ = carry
                 new, ok = one_pass(values)
                 return new, count + 1, ok
 
             values, count, done = jax.lax.while_loop(
-                cond, body, (start, jnp.zeros((), jnp.int32), false)
+                cond, loop_body, (start, jnp.zeros((), jnp.int32), false)
             )
         load(values)
         key = unconverged_key(block.name)
@@ -621,7 +631,7 @@ class Program:
         }
         t0 = ctx.variables[block.time] if block.time else None
         jumps0 = ctx.fields.get("periodic_jump")  # stage positions must not count wraps
-        ks = []
+        ks: list[dict[str, Any]] = []
         for s in range(len(b)):
             if s > 0:
                 for r in block.rates:

@@ -22,7 +22,7 @@ from sfl.errors import did_you_mean
 from sfl.evaluator import evaluate_expression
 from sfl.registry import Registry
 
-from .case import Case, Definition, Located, Text, load_case
+from .case import Case, Definition, InitialCondition, Located, Text, load_case
 from .context import SceneContext
 from .errors import CaseError
 from .output import read_h5_frame, read_vtk
@@ -104,9 +104,10 @@ def apply_overrides(case: Case, overrides: dict[str, Any] | None) -> Case:
     return replace(case, constants=tuple(constants), variables=tuple(variables), parameters=params)
 
 
-def _hot_start(case: Case, plan: Plan, setup: Setup) -> tuple[Plan, Setup, dict, float, list]:
-    """Particle values (and, from HDF5, variables and time) from ``initial_condition``."""
-    ic = case.initial_condition
+def _hot_start(
+    case: Case, ic: InitialCondition, plan: Plan, setup: Setup
+) -> tuple[Plan, Setup, dict, float, list]:
+    """Particle values (and, from HDF5, variables and time) from ``initial_condition`` ``ic``."""
     notes = []
     dim = plan.dim
     if dim is None:
@@ -167,9 +168,12 @@ class Scene:
         self._factory = interactions_factory
         dtype = set_precision(precision)
         plan, setup = make_plan(case, self.registry, dtype, capacity)
-        initial_values, t0 = {}, 0.0
+        initial_values: dict[str, np.ndarray] = {}
+        t0 = 0.0
         if case.initial_condition is not None:
-            plan, setup, initial_values, t0, _ = _hot_start(case, plan, setup)
+            plan, setup, initial_values, t0, _ = _hot_start(
+                case, case.initial_condition, plan, setup
+            )
         if interactions_factory is None and plan.needs_neighbours:
             from .interactions import Interactions
 

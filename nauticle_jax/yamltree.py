@@ -100,6 +100,7 @@ def loads(text: str, source: str = "<string>") -> YNode:
         line = mark.line + 1 if mark else None
         problem = str(err.problem)
         where = f" (column {mark.column + 1})" if mark else ""
+        hint: str | None
         if "'\\t'" in problem or "\t" in problem:
             hint = "YAML does not allow tabs for indentation: indent with spaces"
         elif "expected <block end>" in problem or "not allowed here" in problem:

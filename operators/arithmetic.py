@@ -10,6 +10,8 @@ integer matrix power for square matrices, ``:`` and ``%`` are term-by-term.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -153,7 +155,7 @@ def limit(x, lo, hi):
     return jnp.clip(x.reshape(-1)[0], lo.reshape(-1)[0], hi.reshape(-1)[0])
 
 
-ELEMENTWISE_1 = {
+ELEMENTWISE_1: dict[str, tuple[Callable[..., Any], str]] = {
     "sin": (jnp.sin, "sine (radians)"),
     "cos": (jnp.cos, "cosine (radians)"),
     "tan": (jnp.tan, "tangent (radians)"),
@@ -175,7 +177,7 @@ ELEMENTWISE_1 = {
     "trunc": (trunc_eps, "trunc(x + 1e-6) (the original's guard against round-off)"),
 }
 
-ELEMENTWISE_2 = {
+ELEMENTWISE_2: dict[str, tuple[Callable[..., Any], str, str]] = {
     "atan2": (jnp.arctan2, "atan2(y, x), the angle of the point (x, y)", "atan2(y, x)"),
     "min": (jnp.minimum, "element-wise minimum (not a reduction: see fmin)", "min(a, b)"),
     "max": (jnp.maximum, "element-wise maximum (not a reduction: see fmax)", "max(a, b)"),

@@ -8,6 +8,9 @@ deliberate differences.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -181,7 +184,7 @@ def logm(m):
     return from_matrix((u * jnp.log(lam)[None, :]) @ u.T)
 
 
-TABLE = [
+TABLE: list[tuple[str, int, Callable[..., Any], str, str, tuple[int, ...]]] = [
     (
         "magnitude",
         1,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import cast
 
 Span = tuple[int, int]
 
@@ -61,8 +62,9 @@ class BinOp(Node):
     """A binary operator ``left op right``; op is one of ``+ - * / ^ : %``."""
 
     op: str = "+"
-    left: Node | None = None
-    right: Node | None = None
+    # Always given by the parser; the None default only satisfies dataclass field ordering.
+    left: Node = cast(Node, None)
+    right: Node = cast(Node, None)
     op_span: Span = field(default=(0, 0), compare=False)
 
     def children(self) -> tuple[Node, ...]:
@@ -73,7 +75,8 @@ class BinOp(Node):
 class Neg(Node):
     """Unary minus."""
 
-    operand: Node | None = None
+    # Always given by the parser; the None default only satisfies dataclass field ordering.
+    operand: Node = cast(Node, None)
 
     def children(self) -> tuple[Node, ...]:
         return (self.operand,)

@@ -267,14 +267,14 @@ def _evaluate_operator(op: str, node: Node, operands: Sequence[Node], ctx: Conte
 def _evaluate_tensor(node: Tensor, ctx: Context) -> Val:
     rows = node.rows
     n_rows = len(rows)
-    n_cols = {len(r) for r in rows}
-    if len(n_cols) != 1:
+    widths = {len(r) for r in rows}
+    if len(widths) != 1:
         raise SFLShapeError(
             "every row of a tensor literal needs the same number of ';'-separated columns",
             start=node.span[0],
             end=node.span[1],
         )
-    n_cols = n_cols.pop()
+    n_cols = widths.pop()
     if n_rows > MAX_TENSOR or n_cols > MAX_TENSOR:
         raise SFLShapeError(
             f"tensors are at most {MAX_TENSOR}x{MAX_TENSOR}; this literal is {n_rows}x{n_cols}",

@@ -62,7 +62,8 @@ def _span(meta) -> tuple[int, int]:
 
 
 def _tok_span(tok: Token) -> tuple[int, int]:
-    return (tok.start_pos, tok.end_pos)
+    # lark types Token positions Optional; tokens from its lexer always carry them
+    return (tok.start_pos, tok.end_pos)  # type: ignore[return-value]
 
 
 def _as_node(x) -> Node:
@@ -156,7 +157,8 @@ _EQUALS_HINT = (
 
 def _syntax_error(text: str, err: lark.exceptions.UnexpectedInput) -> SFLSyntaxError:
     if isinstance(err, lark.exceptions.UnexpectedCharacters):
-        pos = err.pos_in_stream
+        # lark declares pos_in_stream as None on the base class; UnexpectedCharacters sets an int
+        pos: int = err.pos_in_stream  # type: ignore[assignment]
         ch = text[pos] if pos < len(text) else ""
         hint = None
         if ch == "=":

@@ -696,8 +696,11 @@ ITERATE = """      - decay: y = euler(y, -k*y, dt)
 
 
 def test_iterate_block_whose_condition_is_per_particle(tmp_path, capsys):
-    path = write_scene(tmp_path, "      - decay: y = euler(y, -k*y, dt)\n",
-                       ITERATE.replace("lt(fmax(abs(y - y)), 1)", "lt(y, 1)"))
+    path = write_scene(
+        tmp_path,
+        "      - decay: y = euler(y, -k*y, dt)\n",
+        ITERATE.replace("lt(fmax(abs(y - y)), 1)", "lt(y, 1)"),
+    )
     err = check_fails(capsys, path)
     assert "the 'until' condition of an iterate block must be one value" in err
     assert f"{EQ}[2].iterate.until" in err
@@ -705,27 +708,51 @@ def test_iterate_block_whose_condition_is_per_particle(tmp_path, capsys):
 
 
 def test_iterate_block_with_an_unknown_key(tmp_path, capsys):
-    path = write_scene(tmp_path, "      - decay: y = euler(y, -k*y, dt)\n",
-                       ITERATE.replace("max_iterations: 5", "max_iteration: 5"))
+    path = write_scene(
+        tmp_path,
+        "      - decay: y = euler(y, -k*y, dt)\n",
+        ITERATE.replace("max_iterations: 5", "max_iteration: 5"),
+    )
     err = check_fails(capsys, path)
     assert "unknown key 'max_iteration'" in err and "did you mean 'max_iterations'" in err
 
 
 def test_emitter_initializer_names_an_unknown_field(tmp_path, capsys):
-    path = write_scene(tmp_path, "  parameter_space:\n", """  emitter:
+    path = write_scene(
+        tmp_path,
+        "  parameter_space:\n",
+        """  emitter:
     condition: lt(T, 0.05)
     grid: {gid: 1, gpos: 2, gsize: 1, gip_dist: 1/8}
     initializer:
       z: 1
   parameter_space:
-""")
+""",
+    )
     err = check_fails(capsys, path)
     assert "unknown key 'z'" in err and "simulation.emitter.initializer.z" in err
 
 
 def test_sink_condition_with_an_unknown_symbol(tmp_path, capsys):
-    path = write_scene(tmp_path, "  parameter_space:\n",
-                       "  sink:\n    condition: gt(r, xmax)\n  parameter_space:\n")
+    path = write_scene(
+        tmp_path,
+        "  parameter_space:\n",
+        "  sink:\n    condition: gt(r, xmax)\n  parameter_space:\n",
+    )
     err = check_fails(capsys, path)
     assert "'xmax' is not defined" in err
     assert_caret(err, "gt(r, xmax)", "xmax")
+
+
+def test_assigning_positions_in_a_scene_without_particles(tmp_path, capsys):
+    text = (
+        BASE.split("      particle_system:")[0]
+        + """    equations:
+      - clock: T = T + dt
+      - move: r = r + dt
+"""
+    )
+    path = tmp_path / "scene.yaml"
+    path.write_text(text)
+    err = check_fails(capsys, path)
+    assert "'r' is the particle positions, but this scene has no particles" in err

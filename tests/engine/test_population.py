@@ -256,9 +256,10 @@ def test_the_frame_loop_raises_or_leaves_growth_to_the_caller_by_its_policy():
 
     scene = scene_from()
     grow = FrameRunner(scene.program).run_frame(scene.params, scene.state, 0.0, 0.6)
-    assert int(grow.state.counters["capacity_needed"]) == 13   # reported, not raised
+    assert int(grow.state.counters["capacity_needed"]) == 13  # reported, not raised
     with pytest.raises(nj.CapacityError, match=re.escape("particle_system.capacity: 13")):
         FrameRunner(scene.program, on_overflow="raise").run_frame(
-            scene.params, scene.state, 0.0, 0.6)
+            scene.params, scene.state, 0.0, 0.6
+        )
     with pytest.raises(ValueError, match="on_overflow"):
         FrameRunner(scene.program, on_overflow="ignore")
