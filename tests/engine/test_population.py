@@ -263,3 +263,52 @@ def test_the_frame_loop_raises_or_leaves_growth_to_the_caller_by_its_policy():
         )
     with pytest.raises(ValueError, match="on_overflow"):
         FrameRunner(scene.program, on_overflow="ignore")
+
+
+# Mirror walls with free slots: the lattice's corner particle is removed (its slot parked at
+# the corner, where its mirror images would be neighbours of everything near it).
+WALLED = """
+simulation:
+  case:
+    workspace:
+      constants:
+        - h: 2
+      particle_system:
+        domain: {cell_size: 2|2, minimum: 0|0, maximum: 2|2, boundary: symmetric|symmetric}
+        grid: {gid: 0, gpos: 0|0, gsize: 4|4, gip_dist: 1|1}
+      fields:
+        - w: 0
+    equations:
+      - shepard: w = sph_S(1, 1, 1, Wp52220, h)
+  sink:
+    condition: and(lt(elem(r,0,0), 1), lt(elem(r,1,0), 1))
+  parameter_space:
+    simulated_time: 0.002
+    print_interval: 0.001
+"""
+
+
+def test_mirror_ghosts_come_from_living_particles_only():
+    scene = Scene(case_from_text(WALLED))
+    state = scene.run().state
+    alive = np.asarray(state.alive)
+    assert alive.sum() == 15 and not alive[0]
+    r = living(state, "r")
+    images = [r]
+    for axis in range(2):  # walls at 0 and 4 on both axes, corner images included
+        images = [
+            im
+            for base in images
+            for im in (
+                base,
+                np.where(np.arange(2) == axis, -base, base),
+                np.where(np.arange(2) == axis, 8 - base, base),
+            )
+        ]
+    everything = np.concatenate(images)
+    d = np.linalg.norm(r[:, None, :] - everything[None, :, :], axis=-1)
+    scale = 1.0  # Wendland support h = 2: L = 1
+    q = d / scale
+    w = 7 / (4 * np.pi) * np.where(q < 2, (1 - q / 2) ** 4 * (2 * q + 1), 0.0)
+    expected = np.sum(np.where(d > 1e-6, w, 0.0), axis=1) + 7 / (4 * np.pi)
+    np.testing.assert_allclose(living(state, "w"), expected, rtol=1e-12)
