@@ -35,7 +35,6 @@ import numpy as np
 from sfl.evaluator import evaluate_expression
 
 from . import population, xla
-from .context import SceneContext
 from .errors import CapacityError
 from .program import Program
 from .state import State
@@ -128,17 +127,7 @@ class Recorder:
 
     def _values(self, params, state, frozen, write_case):
         prog = self.program
-        ctx = SceneContext(
-            prog.registry,
-            prog.dtype,
-            prog.n or None,
-            fields={**frozen, **state.fields},
-            variables=dict(state.variables),
-            history=dict(state.history),
-            constants=prog.constants(params),
-            builtins=prog._builtins(state, write_case),
-            alive=state.alive,
-        )
+        ctx = prog.context(params, state, frozen=frozen, write_case=write_case, pairs=False)
         out = []
         for o in self.outputs:
             ctx.per_particle = False

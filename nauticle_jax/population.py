@@ -78,12 +78,10 @@ def _global_value(ctx, expr, where: str):
     ctx.per_particle = False
     val = evaluate_expression(expr, ctx, where=where)
     if val.tshape != ():
-        raise SFLShapeError(
+        raise SFLShapeError.covering(
+            expr,
             f"the condition must be a scalar, but this gives {describe_shape(val.tshape)}",
-            expr.text,
-            expr.root.span[0],
-            expr.root.span[1],
-            where=where,
+            where,
         )
     data = jnp.asarray(val.data)
     if val.per_particle:
@@ -97,13 +95,11 @@ def sink(program, ctx, block) -> None:
     val = evaluate_expression(block.condition, ctx, where=block.where)
     expr = block.condition
     if val.tshape != ():
-        raise SFLShapeError(
+        raise SFLShapeError.covering(
+            expr,
             f"a sink condition must be a scalar per particle, but this gives "
             f"{describe_shape(val.tshape)}",
-            expr.text,
-            expr.root.span[0],
-            expr.root.span[1],
-            where=block.where,
+            block.where,
         )
     remove = (jnp.asarray(ctx.per_particle_data(val)).reshape(ctx.n) != 0) & ctx.alive()
     ctx.fields["id"] = jnp.where(remove, -1, ctx.fields["id"])

@@ -333,10 +333,21 @@ class Program:
             raise KeyError(f"'{name}' is not a {target} of this scene")
         return spec.tshape
 
-    def pair_presets(self, params, state: State, frozen=None, constants=None):
-        """Pair data valid for a whole frame (particles that never move), or None."""
-        if self.interactions is None or self.plan.r_assigned:
-            return None
+    def context(
+        self,
+        params,
+        state: State,
+        *,
+        frozen=None,
+        constants=None,
+        write_case=None,
+        key=None,
+        presets=None,
+        pairs: bool = True,
+    ) -> SceneContext:
+        """The evaluation context of ``state``: every field (frozen ones from ``params``),
+        variables, history, constants, built-ins, the alive mask, the counters and (with
+        ``pairs``, when the scene has neighbours) the step's pair context."""
         consts = self.constants(params) if constants is None else constants
         frozen = self.frozen(params) if frozen is None else frozen
         fields = {**frozen, **state.fields}
@@ -348,10 +359,24 @@ class Program:
             variables=dict(state.variables),
             history=dict(state.history),
             constants=consts,
-            builtins=self._builtins(state),
+            builtins=self._builtins(state, write_case),
+            key=key,
             alive=state.alive,
-            per_particle=True,
+            symmetric={f.name: f.symmetric for f in self.plan.fields},
         )
+        ctx.state, ctx.write_case = state, write_case
+        ctx.counters = dict(state.counters)
+        if pairs and self.interactions is not None:
+            ctx.interactions = self.interactions.begin(state, fields, presets)
+        return ctx
+
+    def pair_presets(self, params, state: State, frozen=None, constants=None):
+        """Pair data valid for a whole frame (particles that never move), or None."""
+        if self.interactions is None or self.plan.r_assigned:
+            return None
+        ctx = self.context(params, state, frozen=frozen, constants=constants, pairs=False)
+        ctx.per_particle = True
+        fields = ctx.fields
         changing = set(self.carried) | {v.name for v in self.plan.variables}
         return self.interactions.frame_presets(
             state, fields, lambda expr: evaluate_expression(expr, ctx), changing
@@ -377,29 +402,19 @@ class Program:
         """
         self.trace_count += 1
         plan = self.plan
-        consts = self.constants(params) if constants is None else constants
-        frozen = self.frozen(params) if frozen is None else frozen
-        fields = {**frozen, **state.fields}
         key = step_key = None
         if state.key is not None:
             key, step_key = jax.random.split(state.key)
-        ctx = SceneContext(
-            self.registry,
-            self.dtype,
-            self.n or None,
-            fields=fields,
-            variables=dict(state.variables),
-            history=dict(state.history),
-            constants=consts,
-            builtins=self._builtins(state, write_case),
+        ctx = self.context(
+            params,
+            state,
+            frozen=frozen,
+            constants=constants,
+            write_case=write_case,
             key=step_key,
-            alive=state.alive,
-            symmetric={f.name: f.symmetric for f in plan.fields},
+            presets=presets,
         )
-        ctx.state, ctx.write_case = state, write_case
-        ctx.counters = dict(state.counters)
-        if self.interactions is not None:
-            ctx.interactions = self.interactions.begin(state, fields, presets)
+        fields = ctx.fields
         for block in plan.schedule:
             if isinstance(block, SinkPlan):
                 population.sink(self, ctx, block)
@@ -445,23 +460,19 @@ class Program:
         val = evaluate_expression(expr, ctx, where=where)
         want = self.target_shape(name, target)
         if val.tshape != want:
-            raise SFLShapeError(
+            raise SFLShapeError.covering(
+                expr,
                 f"this gives {describe_shape(val.tshape)}, but '{name}' is {describe_shape(want)}",
-                expr.text,
-                expr.root.span[0],
-                expr.root.span[1],
-                where=where,
+                where,
             )
         if per_particle:
             return jnp.asarray(ctx.per_particle_data(val), self.dtype)
         if val.per_particle:
-            raise SFLArgumentError(
+            raise SFLArgumentError.covering(
+                expr,
                 f"'{name}' is a variable (one value), but this gives a value per particle; "
                 "reduce it with fmin, fmax, fsum or fmean",
-                expr.text,
-                expr.root.span[0],
-                expr.root.span[1],
-                where=where,
+                where,
             )
         return jnp.asarray(val.data, self.dtype)
 
@@ -469,13 +480,11 @@ class Program:
         """The mask of an equation's condition: (N,) or () bool."""
         cval = evaluate_expression(eq.condition, ctx, where=eq.where + " condition")
         if cval.tshape != ():
-            raise SFLShapeError(
+            raise SFLShapeError.covering(
+                eq.condition,
                 f"a condition must be a scalar (true where non-zero), but this gives "
                 f"{describe_shape(cval.tshape)}",
-                eq.condition.text,
-                eq.condition.root.span[0],
-                eq.condition.root.span[1],
-                where=eq.where + " condition",
+                eq.where + " condition",
             )
         if eq.target == "variable" and cval.per_particle:
             raise SFLArgumentError(
@@ -605,13 +614,11 @@ class Program:
         expr = block.until
         if val.tshape != () or val.per_particle:
             what = "a value per particle" if val.per_particle else describe_shape(val.tshape)
-            raise SFLShapeError(
+            raise SFLShapeError.covering(
+                expr,
                 f"the 'until' condition of an iterate block must be one value (true or false) "
                 f"for the whole scene, but this gives {what}",
-                expr.text,
-                expr.root.span[0],
-                expr.root.span[1],
-                where=block.where,
+                block.where,
                 hint="reduce it over the particles, e.g. lt(fmax(abs(h - h_prev)), 1e-10)",
             )
         return jnp.asarray(val.data).reshape(-1)[0] != 0

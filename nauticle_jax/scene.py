@@ -23,7 +23,6 @@ from sfl.evaluator import evaluate_expression
 from sfl.registry import Registry
 
 from .case import Case, Definition, InitialCondition, Located, Text, load_case
-from .context import SceneContext
 from .errors import CaseError
 from .output import read_h5_frame, read_vtk
 from .plan import Plan, Setup, make_plan
@@ -231,21 +230,7 @@ class Scene:
         if where is None and expr is self.plan.run_condition:
             where = self.case.parameters["run_simulation"].at.describe()
         params = self.params if params is None else params
-        prog = self.program
-        ctx = SceneContext(
-            prog.registry,
-            prog.dtype,
-            prog.n or None,
-            fields=prog.all_fields(params, state),
-            variables=dict(state.variables),
-            history=dict(state.history),
-            constants=prog.constants(params),
-            builtins=prog._builtins(state),
-            alive=state.alive,
-            interactions=None
-            if prog.interactions is None
-            else prog.interactions.begin(state, prog.all_fields(params, state)),
-        )
+        ctx = self.program.context(params, state)
         val = evaluate_expression(expr, ctx, where=where)
         return val.data
 

@@ -70,6 +70,13 @@ class SFLError(NauticleError):
         self.hint = hint
         self.where = where
 
+    @classmethod
+    def covering(
+        cls, expr, message: str, where: str | None = None, hint: str | None = None
+    ) -> SFLError:
+        """An error of this class whose caret covers all of ``expr`` (an Expression)."""
+        return cls(message, expr.text, expr.root.span[0], expr.root.span[1], hint, where=where)
+
     def located(self, where: str) -> SFLError:
         """Return this error with a description of where the text came from (set once)."""
         if self.where is None:
