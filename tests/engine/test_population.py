@@ -13,6 +13,7 @@ from nauticle_jax.case import case_from_text
 from nauticle_jax.errors import CaseError
 from nauticle_jax.scene import Scene, apply_overrides
 from sfl import SFLError
+from tests.oracle import mirror_images
 
 # Particles fall at 1 per unit time; a 2x1 emitter grid at the top adds particles while
 # T < T_emit; a sink removes those below y = 6. A Shepard sum over neighbours and global
@@ -87,6 +88,7 @@ def test_a_sink_removes_exactly_the_particles_its_condition_selects():
     assert not np.asarray(state.alive)[3:].any()
     np.testing.assert_array_equal(living(state, "id"), np.flatnonzero(keep))
     np.testing.assert_allclose(float(state.variables["live"]), keep.sum())
+    assert float(scene.evaluate_global("numparticles", state)) == keep.sum()
     ids = np.asarray(state.fields["id"])
     assert np.all(ids[:3][~keep] == -1)
 
@@ -294,18 +296,7 @@ def test_mirror_ghosts_come_from_living_particles_only():
     alive = np.asarray(state.alive)
     assert alive.sum() == 15 and not alive[0]
     r = living(state, "r")
-    images = [r]
-    for axis in range(2):  # walls at 0 and 4 on both axes, corner images included
-        images = [
-            im
-            for base in images
-            for im in (
-                base,
-                np.where(np.arange(2) == axis, -base, base),
-                np.where(np.arange(2) == axis, 8 - base, base),
-            )
-        ]
-    everything = np.concatenate(images)
+    everything, _ = mirror_images(r, 0.0, 4.0)  # walls at 0 and 4 on both axes
     d = np.linalg.norm(r[:, None, :] - everything[None, :, :], axis=-1)
     scale = 1.0  # Wendland support h = 2: L = 1
     q = d / scale

@@ -33,6 +33,7 @@ import pytest
 from nauticle_jax import interactions
 from nauticle_jax.case import case_from_text
 from nauticle_jax.scene import Scene
+from tests.oracle import mirror_images
 
 N_SIDE = 12
 DX = 1 / 12
@@ -99,15 +100,9 @@ def cubic(r, R, derivative=False):
 def images(x, boundary):
     """All particles and, on symmetric walls, their mirror images (x -> -x, x -> 2 - x);
     returns the positions and, for each, the index of the particle it copies."""
-    pos, src = x, np.arange(len(x))
     if boundary == "symmetric":
-        for axis in range(x.shape[1]):
-            lower, upper = pos.copy(), pos.copy()
-            lower[:, axis] = -pos[:, axis]
-            upper[:, axis] = 2.0 - pos[:, axis]
-            pos = np.concatenate([pos, lower, upper])
-            src = np.concatenate([src] * 3)
-    return pos, src
+        return mirror_images(x)
+    return x, np.arange(len(x))
 
 
 def brute_force(x, f, boundary, r_small, r_large):

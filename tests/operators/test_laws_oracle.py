@@ -18,6 +18,7 @@ from nauticle_jax.case import case_from_text
 from nauticle_jax.scene import Scene
 from operators import REGISTRY
 from operators.kernels import kernel_by_name
+from tests.oracle import mirror_images
 
 INCLUSIVE = 1e-6  # neighbours count up to R + 1e-6, the kernel is evaluated there too
 TOL = 1e-12
@@ -50,15 +51,10 @@ LAYOUTS = {
 
 def images(x, theta, boundary):
     """Every particle and, on symmetric walls, its mirror images (x -> -x, x -> 2 - x)."""
-    pos, phase = x, theta
     if boundary == "symmetric":
-        for axis in range(x.shape[1]):
-            lower, upper = pos.copy(), pos.copy()
-            lower[:, axis] = -pos[:, axis]
-            upper[:, axis] = 2.0 - pos[:, axis]
-            pos = np.concatenate([pos, lower, upper])
-            phase = np.concatenate([phase] * 3)
-    return pos, phase
+        pos, src = mirror_images(x)
+        return pos, theta[src]
+    return x, theta
 
 
 def reference(x, theta, boundary, kernel, radius):
