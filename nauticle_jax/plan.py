@@ -104,7 +104,7 @@ class EmitterPlan:
     index: int
     count: int
     condition: Expression
-    initializer: tuple[tuple[str, Expression], ...]
+    initializer: tuple[tuple[str, Expression, str], ...]  # (field, value, where)
     where: str
 
 
@@ -300,8 +300,8 @@ class Plan:
                 yield "sink", b.condition, b.where
             elif isinstance(b, EmitterPlan):
                 yield "emitter", b.condition, b.where
-                for name, expr in b.initializer:
-                    yield f"emitter initializer {name}", expr, b.where
+                for name, expr, where in b.initializer:
+                    yield f"emitter initializer {name}", expr, where
         if self.integrate:
             for r in self.integrate.rates:
                 yield f"d{r.name}/dt", r.rate, r.where
@@ -609,7 +609,7 @@ def make_plan(
         init = []
         for name, text in em.initializer:
             analyse(text.expr, text.at.describe())
-            init.append((name, text.expr))
+            init.append((name, text.expr, text.at.describe()))
         population.append(
             EmitterPlan(k, 0, em.condition.expr, tuple(init), em.condition.at.describe())
         )

@@ -124,10 +124,13 @@ def emitter(program, ctx, block) -> None:
     template = jnp.argmax(alive)  # first living slot (0 if none)
     fields = ctx.fields
 
-    def put(name, values):
-        old = fields[name]
+    def masked(values, old):
+        """``values`` in the new particles' slots, ``old`` elsewhere."""
         m = new.reshape(new.shape + (1,) * (old.ndim - 1))
-        fields[name] = jnp.where(m, jnp.asarray(values, old.dtype), old)
+        return jnp.where(m, jnp.asarray(values, old.dtype), old)
+
+    def put(name, values):
+        fields[name] = masked(values, fields[name])
 
     for name, value in list(fields.items()):
         if name not in ("r", "periodic_jump") + IDENTITY_FIELDS:
@@ -143,13 +146,10 @@ def emitter(program, ctx, block) -> None:
     wanted = live + on.astype(i32) * i32(count)
     ctx.counters[NEEDED] = jnp.maximum(ctx.counters[NEEDED], wanted).astype(i32)
     program.set_alive(ctx, alive | new)
-    for name, expr in block.initializer:  # at the new particles themselves
-        value = program.value_of(ctx, name, "field", expr, block.where + f".initializer.{name}")
-        put(name, value)
+    for name, expr, where in block.initializer:  # at the new particles themselves
+        put(name, program.value_of(ctx, name, "field", expr, where))
         if ctx.interactions is not None:  # cached pair terms of the old value
             ctx.interactions.assigned(name, fields, ctx.alive())
-    for name in list(ctx.history):
+    for name in list(ctx.history):  # new particles start without a previous level
         if name in fields:
-            old = ctx.history[name]
-            m = new.reshape(new.shape + (1,) * (old.ndim - 1))
-            ctx.history[name] = jnp.where(m, fields[name], old)
+            ctx.history[name] = masked(fields[name], ctx.history[name])
