@@ -53,11 +53,14 @@ ADVICE = "give it more room with Rollout(..., neighbour_capacity=K) or a larger 
 
 def fixed_dt_form(scene, dt: float):
     """The scene with its ``dt`` equations removed and a fixed step ``dt`` (a new Scene)."""
-    from .case import Definition, Located, Text
+    from .case import Definition, IterateDecl, Located, Text
     from .scene import Scene
 
     case = scene.case
-    equations = tuple(e for e in case.equations if e.equation.lhs != "dt")
+    # iterate blocks never assign dt; every other entry is one equation
+    equations = tuple(
+        e for e in case.equations if isinstance(e, IterateDecl) or e.equation.lhs != "dt"
+    )
     text = Text(parse(repr(float(dt))), Located("fixed-dt form", None, "dt"))
     variables = tuple(Definition("dt", text, v.at) if v.name == "dt" else v for v in case.variables)
     if not any(v.name == "dt" for v in variables):

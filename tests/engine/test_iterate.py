@@ -150,3 +150,14 @@ def test_newton_in_float32_converges_to_float32_round_off():
     assert x.dtype == np.float32
     np.testing.assert_allclose(x, np.sqrt(a.astype(np.float64)), rtol=4e-7)
     assert int(state.counters["unconverged:root"]) == 0
+
+
+def test_a_variable_dt_scene_with_an_iterate_block_has_a_fixed_dt_form():
+    text = NEWTON.replace(
+        "      - guess: x = 1\n", "      - guess: x = 1\n      - step: dt = 0.1\n"
+    )
+    scene = scene_from(text)
+    assert scene.plan.dt_mode == "variable"
+    roll = nj.Rollout(scene, steps=1, observables={"x": "fsum(x)"}, dt=0.1)
+    _, a = roots(scene, scene.state)
+    np.testing.assert_allclose(float(roll(scene.params)["x"][0]), np.sum(np.sqrt(a)), rtol=1e-14)
