@@ -18,11 +18,10 @@ import os
 import statistics
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import save
+from common import save, short_rev, worktree
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,47 +57,19 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    base_rev = subprocess.run(
-        ["git", "rev-parse", "--short", args.base],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.strip()
-    head_rev = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.strip()
+    base_rev, head_rev = short_rev(args.base), short_rev("HEAD")
     samples: dict[tuple, dict[str, list[float]]] = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "base"
-        subprocess.run(
-            ["git", "worktree", "add", "--detach", str(base), base_rev],
-            cwd=ROOT,
-            check=True,
-            capture_output=True,
-        )
-        try:
-            for k in range(args.rounds):
-                order = (("base", base), ("head", ROOT))
-                for label, tree in order if k % 2 == 0 else order[::-1]:  # ABBA: no order bias
-                    rev = base_rev if label == "base" else f"{head_rev} + working tree"
-                    print(f"round {k + 1}, {label} ({rev})", flush=True)
-                    for row in throughput(tree, f"compare_{label}", args):
-                        key = (row["L/dx"], row["precision"])
-                        samples.setdefault(key, {"base": [], "head": []})[label].append(
-                            row["microseconds_per_particle_step"]
-                        )
-        finally:
-            subprocess.run(
-                ["git", "worktree", "remove", "--force", str(base)],
-                cwd=ROOT,
-                check=False,
-                capture_output=True,
-            )
+    with worktree(base_rev) as base:
+        for k in range(args.rounds):
+            order = (("base", base), ("head", ROOT))
+            for label, tree in order if k % 2 == 0 else order[::-1]:  # ABBA: no order bias
+                rev = base_rev if label == "base" else f"{head_rev} + working tree"
+                print(f"round {k + 1}, {label} ({rev})", flush=True)
+                for row in throughput(tree, f"compare_{label}", args):
+                    key = (row["L/dx"], row["precision"])
+                    samples.setdefault(key, {"base": [], "head": []})[label].append(
+                        row["microseconds_per_particle_step"]
+                    )
     rows = []
     print(
         f"\nTaylor-Green (cases/taylor_green.yaml), median of {args.rounds} alternating runs, "
