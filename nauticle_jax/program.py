@@ -450,10 +450,6 @@ class Program:
             )
 
     def value_of(self, ctx, name: str, target: str, expr, where: str):
-        """Evaluate ``expr`` as the new value of ``name`` (see :meth:`_value`)."""
-        return self._value(ctx, name, target, expr, where)
-
-    def _value(self, ctx, name: str, target: str, expr, where: str):
         """Evaluate ``expr`` as the new value of ``name``: shape-checked, particle-broadcast."""
         per_particle = target != "variable"
         ctx.per_particle = per_particle
@@ -533,7 +529,7 @@ class Program:
     def _solve(self, ctx, equations) -> None:
         """Solve a list of equations in order."""
         for eq in equations:
-            new = self._value(ctx, eq.lhs, eq.target, eq.rhs, eq.where)
+            new = self.value_of(ctx, eq.lhs, eq.target, eq.rhs, eq.where)
             mask = self._condition(ctx, eq) if eq.condition is not None else None
             self._assign(ctx, eq.lhs, eq.target, new, mask)
 
@@ -649,7 +645,7 @@ class Program:
                 ctx.variables[block.time] = t0 + c[s] * dt
             self._solve(ctx, block.stage)
             ks.append(
-                {r.name: self._value(ctx, r.name, r.target, r.rate, r.where) for r in block.rates}
+                {r.name: self.value_of(ctx, r.name, r.target, r.rate, r.where) for r in block.rates}
             )
         if jumps0 is not None:
             ctx.fields["periodic_jump"] = jumps0
