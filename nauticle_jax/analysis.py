@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from operators.requirements import Neighbours, pair_requirements
+from operators.requirements import Neighbours, PairRequirement, pair_requirements
 from sfl.ast import Call, Expression, Name, Node, to_text
 from sfl.registry import Registry
 
@@ -26,27 +26,34 @@ def names_in(node: Node) -> frozenset[str]:
 class PairNeed:
     """One operator call that sums over pairs of particles.
 
+    ``requirement`` says which provider supplies the pairs. For :class:`Neighbours`,
     ``radius`` and ``kernel`` are the syntax trees of its radius and kernel arguments
     (``kernel`` None if the operator takes none); ``radius_names`` the symbols the radius
-    depends on.
+    depends on. Other requirements have neither (both None).
     """
 
     function: str
-    requirement: Neighbours
+    requirement: PairRequirement
     expression: Expression
-    radius: Node
+    radius: Node | None
     kernel: Node | None
 
     @property
+    def cell_list(self) -> bool:
+        """True when the pairs come from the cell-list neighbour search (a radius)."""
+        return isinstance(self.requirement, Neighbours)
+
+    @property
     def radius_names(self) -> frozenset[str]:
-        return names_in(self.radius)
+        return frozenset() if self.radius is None else names_in(self.radius)
 
     @property
     def radius_text(self) -> str:
-        return to_text(self.radius)
+        return "" if self.radius is None else to_text(self.radius)
 
     def radius_expression(self) -> Expression:
         """The radius argument as an expression of its own (for evaluation)."""
+        assert self.radius is not None, "only neighbour requirements have a radius"
         return Expression(self.expression.text, self.radius)
 
     def kernel_expression(self) -> Expression | None:
@@ -95,6 +102,9 @@ def analyse(expr: Expression, registry: Registry) -> ExprInfo:
                 history.add(arg.id)
                 history_nodes.append((node.func, arg))
         for req in pair_requirements(spec):
+            if not isinstance(req, Neighbours):
+                pairs.append(PairNeed(node.func, req, expr, None, None))
+                continue
             if req.radius_arg >= len(node.args):
                 continue  # a wrong argument count: evaluation reports it
             kernel = None

@@ -240,6 +240,24 @@ class OutputDecl:
 
 
 @dataclass(frozen=True)
+class SpringsDecl:
+    """``particle_system.springs`` (features §3.7): bonded pairs and their data.
+
+    ``connectivity`` is a text file of two columns, the particle ids (0-based, the order in
+    which the grids create the particles) of each bond. ``initial_length``, ``strength`` and
+    ``damping`` are each a one-column file with a row per bond or one value for every bond
+    (a number, or an expression of constants that the Plan evaluates); ``initial_length``
+    defaults to the bond's length at the start.
+    """
+
+    connectivity: Path
+    initial_length: Path | float | Text | None
+    strength: Path | float | Text
+    damping: Path | float | Text
+    at: Located
+
+
+@dataclass(frozen=True)
 class InitialCondition:
     """``initial_condition``: hot start from one of our VTK or HDF5 files."""
 
@@ -267,6 +285,7 @@ class Case:
     capacity: Text | None = None  # particle_system.capacity (particle slots)
     sinks: tuple[SinkDecl, ...] = ()
     emitters: tuple[EmitterDecl, ...] = ()
+    springs: SpringsDecl | None = None
 
     @property
     def folder(self) -> Path:
@@ -655,6 +674,46 @@ def _grid(reader: _Reader, node, path) -> GridDecl:
     return grid
 
 
+def _springs(reader: _Reader, node, path) -> SpringsDecl:
+    keys = {"connectivity": None, "initial_length": None, "strength": None, "damping": None}
+    m = reader.mapping(node, path, keys)
+    if m.get("connectivity") is None:
+        raise reader.at(m, path).error(
+            "springs need 'connectivity': a text file with the two particle ids of each bond"
+        )
+
+    def number_or_file(key, required):
+        value = m.get(key)
+        if value is None:
+            if required:
+                raise reader.at(m, path).error(
+                    f"springs need '{key}': one number for every bond or a file with a row per bond"
+                )
+            return None
+        text = reader.scalar(value, f"{path}.{key}")
+        try:
+            return float(text)
+        except ValueError:
+            pass
+        if (reader.folder / text).is_file() or Path(text).is_file():
+            return reader.file_path(value, f"{path}.{key}")
+        try:
+            return Text(parse(text), reader.at(value, f"{path}.{key}"))
+        except SFLError:
+            raise reader.at(value, f"{path}.{key}").error(
+                f"'{text}' is neither a number, an expression of constants nor an existing file",
+                hint=f"looked for {reader.folder / text}",
+            ) from None
+
+    return SpringsDecl(
+        connectivity=reader.file_path(m.get("connectivity"), f"{path}.connectivity"),
+        initial_length=number_or_file("initial_length", False),
+        strength=number_or_file("strength", True),
+        damping=number_or_file("damping", True),
+        at=reader.at(m, path),
+    )
+
+
 def _outputs(reader: _Reader, nodes, path) -> tuple[OutputDecl, ...]:
     out = []
     keys = {"data": None, "time": None, "file": None, "condition": None}
@@ -820,17 +879,20 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
     domain: DomainDecl | None = None
     grids: tuple[GridDecl, ...] = ()
     capacity: Text | None = None
+    springs: SpringsDecl | None = None
     ps_node = ws.get("particle_system")
     if ps_node is not None:
         ps_path = "simulation.case.workspace.particle_system"
         ps = reader.mapping(
             ps_node,
             ps_path,
-            {"domain": None, "grid": None, "capacity": None, "springs": "bonded springs"},
+            {"domain": None, "grid": None, "capacity": None, "springs": None},
             repeatable={"grid"},
         )
         if ps.get("capacity") is not None:
             capacity = reader.sfl(ps.get("capacity"), f"{ps_path}.capacity")
+        if ps.get("springs") is not None:
+            springs = _springs(reader, ps.get("springs"), f"{ps_path}.springs")
         if ps.get("domain") is None:
             raise reader.at(ps, ps_path).error("the particle system needs a 'domain'")
         domain = _domain(reader, ps.get("domain"), f"{ps_path}.domain")
@@ -896,6 +958,7 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
         capacity=capacity,
         sinks=sinks,
         emitters=emitters,
+        springs=springs,
     )
 
 

@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from operators.requirements import Neighbours
 from sfl import Context, Val
 from sfl.ast import Name
 from sfl.errors import SFLArgumentError, UnknownSymbolError, did_you_mean
@@ -23,7 +24,9 @@ class SceneContext(Context):
     equation, so later equations see earlier results); ``constants`` maps names to
     :class:`~sfl.Val` (NumPy for static constants, traced for parameters); ``builtins`` holds
     ``id``, ``gid``, ``numparticles``, ``write_case``, ... as ``Val``. ``interactions`` is the
-    neighbour machinery used by SPH and interaction operators (None if the scene needs none).
+    step's cell-list neighbourhood (None if the scene needs none); ``providers`` maps the
+    other pair requirement classes (``AllPairs``, ``Bonds``) to their providers.
+    :meth:`pair_source` gives an operator the pairs its requirement names.
     """
 
     def __init__(
@@ -42,6 +45,7 @@ class SceneContext(Context):
         interactions: Any = None,
         symmetric: dict[str, bool] | None = None,
         per_particle: bool = False,
+        providers: dict | None = None,
     ):
         super().__init__(registry, dtype, n=n, per_particle=per_particle)
         self.fields = fields
@@ -52,6 +56,7 @@ class SceneContext(Context):
         self.key = key
         self._alive = alive
         self.interactions = interactions
+        self.providers = providers or {}
         self.symmetric = symmetric or {}
         self._draws = 0
         # set by Program.equations for the step being traced (see nauticle_jax.program)
@@ -103,6 +108,15 @@ class SceneContext(Context):
 
     def alive(self):
         return self._alive
+
+    def pair_source(self, requirement: type):
+        """The pairs of one requirement class at the current positions (None if the scene
+        has no provider for it): the step's cell-list neighbourhood for ``Neighbours``, a
+        fresh source of the provider otherwise."""
+        if requirement is Neighbours:
+            return self.interactions
+        provider = self.providers.get(requirement)
+        return None if provider is None else provider.begin(self)
 
 
 def builtin_symbols(

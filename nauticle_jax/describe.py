@@ -90,6 +90,8 @@ def describe_plan(scene) -> str:
         lines.append(f"  kernels: {_list(_kernel_names(scene))}")
     else:
         lines.append("  neighbours: not needed (no neighbour list is built)")
+    for provider in scene.program.pair_providers.values():
+        lines += ["  " + line for line in provider.describe()]
     lines.append(
         f"  random numbers: {'yes (PRNG key carried, seed ' + str(plan.seed) + ')' if plan.random else 'no'}"
     )
@@ -121,7 +123,7 @@ def describe_plan(scene) -> str:
         for e in body:
             i += 1
             cond = f"   [if {e.condition}]" if e.condition is not None else ""
-            tag = "   [neighbours]" if e.needs_neighbours else ""
+            tag = "   [pairs]" if e.needs_neighbours else ""
             lines.append(f"{indent}{i:2d}. {e.name}: {e.lhs} = {e.rhs}{cond}{tag}")
     for note in plan.notes:
         lines.append(f"  note: {note}")

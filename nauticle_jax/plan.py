@@ -19,9 +19,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from operators.requirements import Bonds
 from sfl import Expression, parse
 from sfl.ast import Name
 from sfl.errors import SFLArgumentError, UnknownSymbolError, did_you_mean
@@ -71,7 +73,7 @@ class EquationPlan:
     rhs: Expression
     condition: Expression | None
     where: str  # location for error messages
-    needs_neighbours: bool
+    needs_neighbours: bool  # sums over pairs (any provider: neighbours, all pairs, bonds)
 
 
 @dataclass(frozen=True)
@@ -274,6 +276,11 @@ class Plan:
         return any(isinstance(b, (SinkPlan, EmitterPlan)) for b in self.schedule)
 
     @property
+    def pair_kinds(self) -> frozenset[type]:
+        """The requirement classes (``operators.requirements``) the scene's pair calls use."""
+        return frozenset(type(p.requirement) for p in self.pair_needs)
+
+    @property
     def iterations(self) -> tuple[IteratePlan, ...]:
         """The iterate blocks of the schedule."""
         return tuple(b for b in self.schedule if isinstance(b, IteratePlan))
@@ -338,6 +345,7 @@ class Setup:
     field_exprs: dict[str, Text]
     static_values: dict[str, np.ndarray] = field(default_factory=dict)
     skin: float | None = None  # domain.skin (None: a fraction of the radius)
+    springs: Any = None  # particle_system.springs (a case.SpringsDecl), read by the provider
     emitter_points: list[np.ndarray] = field(default_factory=list)  # (M_i, d) per emitter
     emitter_gids: list[np.ndarray] = field(default_factory=list)  # (M_i,) per emitter
 
@@ -564,7 +572,7 @@ def make_plan(
                 )
             history.add(arg.id)
         pair_needs.extend(info.pairs)
-        flags["neighbours"] |= info.needs_pairs
+        flags["neighbours"] |= any(p.cell_list for p in info.pairs)
         return info.needs_pairs
 
     def plan_equation(eq) -> EquationPlan:
@@ -616,12 +624,20 @@ def make_plan(
     schedule = population + schedule
     if population:  # new particles need every value carried, and they move into free slots
         written |= set(field_names) | {"r"}
+    # initial values may sum over pairs too: their providers must exist before the first step
+    for initial in [f.value for f in case.fields] + [v.value for v in variables]:
+        info = analyse_expression(initial.expr, registry)
+        pair_needs.extend(info.pairs)
+        kernels.update(info.kernels)
+        flags["neighbours"] |= any(p.cell_list for p in info.pairs)
     random, needs_nbrs = flags["random"], flags["neighbours"]
     for o in case.outputs:
         for t in (o.data, o.time, o.condition):
             info = analyse_expression(t.expr, registry)
             read |= info.reads
             random |= info.random
+            # probes and other stateless pairs work in outputs; the cell list does not
+            pair_needs.extend(p for p in info.pairs if not p.cell_list)
     run_text = case.parameters["run_simulation"]
     read |= _names(run_text.expr)
 
@@ -640,6 +656,11 @@ def make_plan(
                     roots |= _names(part.expr)
         if case.capacity is not None:
             roots |= _names(case.capacity.expr)
+    if case.springs is not None:  # springs values are read on the host, before the run
+        for key in ("initial_length", "strength", "damping"):
+            part = getattr(case.springs, key)
+            if isinstance(part, Text):
+                roots |= _names(part.expr)
     for key, t in case.parameters.items():
         if key != "run_simulation":
             roots |= _names(t.expr)
@@ -827,6 +848,8 @@ def make_plan(
         OutputPlan(o.data.expr, o.time.expr, o.condition.expr, o.file, o.at.describe())
         for o in case.outputs
     )
+    if case.springs is not None and not any(isinstance(p.requirement, Bonds) for p in pair_needs):
+        notes.append("particle_system.springs is not read: no operator acts on bonded pairs")
     plan = Plan(
         dim=dim,
         n=n,
@@ -877,8 +900,22 @@ def make_plan(
         skin=skin,
         emitter_points=emitter_points,
         emitter_gids=emitter_gids,
+        springs=_springs_values(case.springs, host),
     )
     return plan, setup
+
+
+def _springs_values(decl, host):
+    """``particle_system.springs`` with expression values evaluated to numbers."""
+    if decl is None:
+        return None
+    host.purpose = "a springs value"
+    values = {}
+    for key in ("initial_length", "strength", "damping"):
+        text = getattr(decl, key)
+        if isinstance(text, Text):
+            values[key] = _scalar(host.evaluate(text), text.at, key)
+    return replace(decl, **values)
 
 
 def with_shapes(plan: Plan, field_shapes: dict[str, tuple], var_shapes: dict[str, tuple]) -> Plan:

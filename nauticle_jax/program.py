@@ -26,6 +26,7 @@ from . import population
 from .context import SceneContext, builtin_symbols
 from .errors import CaseError
 from .plan import EmitterPlan, IntegratePlan, IteratePlan, Plan, Setup, SinkPlan, with_shapes
+from .providers import providers_for
 from .state import State
 
 
@@ -71,6 +72,8 @@ class Program:
         self.interactions = None
         if interactions_factory is not None:
             self.interactions = interactions_factory(plan, setup, registry, self.initial_values)
+        # the other pair providers (all pairs, bonds): fixed host data, no state
+        self.pair_providers = providers_for(plan, setup, self.slot_r[: plan.n])
         self._file_data = self._read_field_files()
         if self.interactions is not None:
             self.interactions.initial_list()  # on the host, before any tracing
@@ -191,6 +194,7 @@ class Program:
             builtins=self._builtins(),
             key=jax.random.fold_in(key, 1),
             alive=alive0,
+            providers=self.pair_providers,
         )
         if self.interactions is not None:  # initial values may sum over neighbours too
             ctx.interactions = self.interactions.initial_context(fields["r"])
@@ -363,6 +367,7 @@ class Program:
             key=key,
             alive=state.alive,
             symmetric={f.name: f.symmetric for f in self.plan.fields},
+            providers=self.pair_providers,
         )
         ctx.state, ctx.write_case = state, write_case
         ctx.counters = dict(state.counters)

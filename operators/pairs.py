@@ -33,6 +33,7 @@ from sfl.errors import ArgumentProblem
 from sfl.evaluator import Val, canonical_shape
 
 from .kernels import Kernel, kernel_by_id
+from .requirements import Neighbours
 
 SELF_DISTANCE = 1e-6  # pairs closer than this are the particle itself (as the original)
 
@@ -76,12 +77,25 @@ class PairSource(Protocol):
     def positions(self) -> jax.Array: ...
 
 
-def source(ctx) -> PairSource:
-    """The context's neighbourhood, or a clear error where there is none."""
-    src = getattr(ctx, "interactions", None)
+def source(ctx, requirement: type = Neighbours) -> Any:
+    """The pairs of ``requirement`` (a class of :mod:`operators.requirements`, the one the
+    operator's spec declares) in the context, or a clear error where there are none.
+
+    ``Neighbours`` gives a :class:`PairSource`; ``AllPairs`` and ``Bonds`` give the
+    engine's all-pairs and bonded sources (see :mod:`nauticle_jax.providers`).
+    """
+    get = getattr(ctx, "pair_source", None)
+    src = None if get is None else get(requirement)
+    if src is None and get is not None:
+        raise ArgumentProblem(
+            "this operator sums over neighbours, which are not available here (output: "
+            "series are evaluated without the neighbour list): assign its value to a "
+            "variable or field in an equation and write that",
+            shape=False,
+        )
     if src is None:
         raise ArgumentProblem(
-            "this operator sums over neighbours and needs a particle scene "
+            "this operator sums over pairs of particles and needs a particle scene "
             "(it cannot run in sfl.evaluate)",
             shape=False,
         )

@@ -75,6 +75,24 @@ def test_plan_reports_neighbours_radius_and_kernels(capsys):
     assert "kernels: Wp32220, Wp52220" in out
 
 
+@pytest.mark.parametrize(
+    "case, line",
+    [
+        ("cases/spring_chain.yaml", "bonds: 7 pairs from cases/spring_chain_bonds.txt"),
+        ("cases/kepler_two_body.yaml", "all pairs: dense (N, N)"),
+    ],
+)
+def test_plan_reports_the_pair_providers(case, line, capsys):
+    """Scenes without cell-list operators build no neighbour list, only their provider."""
+    from nauticle_jax.cli import main
+
+    assert main(["plan", case]) == 0
+    out = capsys.readouterr().out
+    assert "neighbours: not needed" in out
+    assert line in out
+    assert "[pairs]" in out  # the equation that uses it is marked
+
+
 def test_cell_size_smaller_than_the_radius_is_an_error():
     text = CONVERGING.replace("Wp52220, 0.2)", "Wp52220, 0.3)")
     with pytest.raises(nj.CaseError, match="exceeds the smallest cell size"):

@@ -118,7 +118,9 @@ def test_kuramoto_matches_brute_force(layout, tmp_path):
 
 
 def test_every_interaction_law_has_an_oracle():
-    assert {n for n, s in REGISTRY.functions.items() if s.category == "interaction"} == {"kuramoto"}
+    # kuramoto: here; nbody: tests/physics/test_nbody.py; spring: tests/physics/test_springs.py
+    laws = {n for n, s in REGISTRY.functions.items() if s.category == "interaction"}
+    assert laws == {"kuramoto", "nbody", "spring"}
 
 
 def test_lattice_neighbours_at_the_radius_count():
