@@ -123,7 +123,7 @@ def describe_plan(scene) -> str:
         for e in body:
             i += 1
             cond = f"   [if {e.condition}]" if e.condition is not None else ""
-            tag = "   [pairs]" if e.needs_neighbours else ""
+            tag = "   [neighbours]" if e.needs_neighbours else ""
             lines.append(f"{indent}{i:2d}. {e.name}: {e.lhs} = {e.rhs}{cond}{tag}")
     for note in plan.notes:
         lines.append(f"  note: {note}")

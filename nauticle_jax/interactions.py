@@ -168,6 +168,8 @@ def interaction_radius(plan, constant_values: dict, registry: Registry) -> tuple
     known = set(constant_values) | set(registry.constants)
     radii, unknown = [], []
     for need in plan.pair_needs:
+        if not need.cell_list:
+            continue  # all pairs, bonds and query points have no radius
         if need.radius_names <= known:
             val = evaluate_expression(
                 need.radius_expression(), host, where=f"the radius of {need.function}"
@@ -179,7 +181,7 @@ def interaction_radius(plan, constant_values: dict, registry: Registry) -> tuple
     cell = min(plan.cell_size)
     if unknown or not radii:
         return cell, (
-            f"radius {', '.join(dict.fromkeys(unknown))} varies per particle: "
+            f"radius {', '.join(dict.fromkeys(unknown))} is not known before the run: "
             f"neighbours are searched within the cell size {cell:g}"
         )
     return max(radii), f"largest radius {max(radii):g} (cell size {cell:g})"
@@ -333,7 +335,7 @@ class Interactions:
         pc = self.begin(state, fields)
         pc.geometry()
         for need in self.plan.pair_needs:
-            if need.kernel is None or need.radius_names & changing:
+            if not need.cell_list or need.kernel is None or need.radius_names & changing:
                 continue
             kernel_val = evaluate(need.kernel_expression())
             h_val = evaluate(need.radius_expression())

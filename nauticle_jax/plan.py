@@ -73,7 +73,7 @@ class EquationPlan:
     rhs: Expression
     condition: Expression | None
     where: str  # location for error messages
-    needs_neighbours: bool  # sums over pairs (any provider: neighbours, all pairs, bonds)
+    needs_neighbours: bool  # sums over cell-list neighbours (the other pair kinds need no list)
 
 
 @dataclass(frozen=True)
@@ -572,8 +572,9 @@ def make_plan(
                 )
             history.add(arg.id)
         pair_needs.extend(info.pairs)
-        flags["neighbours"] |= any(p.cell_list for p in info.pairs)
-        return info.needs_pairs
+        cell_list = any(p.cell_list for p in info.pairs)
+        flags["neighbours"] |= cell_list
+        return cell_list
 
     def plan_equation(eq) -> EquationPlan:
         lhs, where = eq.equation.lhs, eq.at.describe()

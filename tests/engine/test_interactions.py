@@ -90,7 +90,7 @@ def test_plan_reports_the_pair_providers(case, line, capsys):
     out = capsys.readouterr().out
     assert "neighbours: not needed" in out
     assert line in out
-    assert "[pairs]" in out  # the equation that uses it is marked
+    assert "[neighbours]" not in out  # no equation uses the cell list
 
 
 def test_cell_size_smaller_than_the_radius_is_an_error():
@@ -170,3 +170,19 @@ def test_mirror_ghosts_complete_the_kernel_at_symmetric_walls():
     assert np.all(smooth[near, 0] < 0) and np.max(np.abs(smooth[:, 1])) < 1e-12
     assert np.all(smooth[r[:, 0] < 0.05, 0] < -0.1)  # the column at the wall
     assert np.max(np.abs(smooth[(r[:, 0] > 0.2) & (r[:, 0] < 0.8), 0])) < 1e-12
+
+
+def test_a_radius_known_only_during_the_run_is_searched_within_the_cell():
+    """``fmax(hh)`` of a field is one value but not known before the run: the list uses the
+    cell size and the operator masks to its radius, the same sums as the constant radius."""
+    varying = CONVERGING.replace("        - rho: 0\n", "        - rho: 0\n        - hh: 0.15\n")
+    varying = varying.replace("Wp52220, 0.2)", "Wp52220, fmax(hh))")
+    fixed = CONVERGING.replace("Wp52220, 0.2)", "Wp52220, 0.15)")
+    a = Scene(case_from_text(varying))
+    b = Scene(case_from_text(fixed))
+    assert a.program.interactions.radius == pytest.approx(0.2)  # the cell size
+    assert b.program.interactions.radius == pytest.approx(0.15)
+    ra, rb = a.run(max_frames=1), b.run(max_frames=1)
+    rho_a, rho_b = np.asarray(ra.state.fields["rho"]), np.asarray(rb.state.fields["rho"])
+    assert rho_a.max() > 1  # the particles were squeezed together
+    np.testing.assert_allclose(rho_a, rho_b, rtol=1e-12)
