@@ -90,8 +90,9 @@ def describe_plan(scene) -> str:
         lines.append(f"  kernels: {_list(_kernel_names(scene))}")
     else:
         lines.append("  neighbours: not needed (no neighbour list is built)")
-    for provider in scene.program.pair_providers.values():
-        lines += ["  " + line for line in provider.describe()]
+    for kind, provider in scene.program.pair_providers.items():
+        if kind in plan.pair_kinds:
+            lines += ["  " + line for line in provider.describe()]
     lines.append(
         f"  random numbers: {'yes (PRNG key carried, seed ' + str(plan.seed) + ')' if plan.random else 'no'}"
     )

@@ -191,15 +191,16 @@ class QueryProvider:
 def providers_for(plan, setup, initial_positions: np.ndarray | None) -> dict[type, object]:
     """The providers of the scene's non-cell-list pair requirements, by requirement class.
 
-    Bonds are read here (only when an operator uses them, as the original reads springs
-    only when a ``spring()`` is present); ``initial_positions`` ``(N, d)`` give the default
-    bond lengths.
+    All pairs and query points need nothing from the host and are always provided (in a
+    particle scene). Bonds are read here only when an operator uses them, as the original
+    reads springs only when a ``spring()`` is present; ``initial_positions`` ``(N, d)`` give
+    the default bond lengths.
     """
     kinds = plan.pair_kinds
     out: dict[type, object] = {}
-    if AllPairs in kinds:
+    if plan.n and plan.domain is not None:
+        # no host data and no state: always there (also for scene.evaluate_global)
         out[AllPairs] = AllPairsProvider(plan)
-    if QueryPoints in kinds:
         out[QueryPoints] = QueryProvider(plan)
     if Bonds in kinds:
         users = sorted({p.function for p in plan.pair_needs if isinstance(p.requirement, Bonds)})

@@ -33,7 +33,7 @@ from sfl.errors import ArgumentProblem
 from sfl.evaluator import Val, canonical_shape
 
 from .kernels import Kernel, kernel_by_id
-from .requirements import Neighbours
+from .requirements import Bonds, Neighbours
 
 SELF_DISTANCE = 1e-6  # pairs closer than this are the particle itself (as the original)
 
@@ -86,6 +86,17 @@ def source(ctx, requirement: type = Neighbours) -> Any:
     """
     get = getattr(ctx, "pair_source", None)
     src = None if get is None else get(requirement)
+    if src is None and get is not None and requirement is Bonds:
+        raise ArgumentProblem(
+            "this operator acts on bonded pairs, but the scene declares none "
+            "(particle_system.springs) or uses them only outside its equations",
+            shape=False,
+        )
+    if src is None and get is not None and requirement is not Neighbours:
+        raise ArgumentProblem(
+            f"this operator needs {requirement.__name__} pairs, which this scene lacks",
+            shape=False,
+        )
     if src is None and get is not None:
         raise ArgumentProblem(
             "this operator sums over neighbours, which are not available here (output: "

@@ -444,3 +444,11 @@ def test_springs_value_neither_number_expression_nor_file(tmp_path):
     message = load_error(chain_copy(tmp_path, springs=springs))
     assert "'k values.txt' is neither a number, an expression of constants nor an" in message
     assert "particle_system.springs.strength" in message
+
+
+def test_spring_evaluated_in_a_scene_without_bonds():
+    from sfl.errors import SFLError
+
+    scene = nj.load("cases/kepler_two_body.yaml")
+    with pytest.raises(SFLError, match="acts on bonded pairs, but the scene declares none"):
+        scene.evaluate_global("spring(v)", scene.state)
