@@ -61,7 +61,6 @@ SECTION_NAMES = {
 }
 
 NOT_SUPPORTED_SIMULATION = {
-    "splitter": "adaptive particle refinement (splitting)",
     "merger": "adaptive particle refinement (merging)",
     "background": "background-grid interpolation",
     "solid": "STL solid walls",
@@ -217,6 +216,59 @@ class SinkDecl:
     at: Located
 
 
+SPLITTER_DEFAULTS = {  # features §5.1
+    "condition": "false",
+    "smoothing_ratio": "0.9",
+    "separation_parameter": "0.4",
+    "daughters": "6",
+    "parent": "1",
+    "rotation": "rand(-pi,pi)",
+}
+
+
+@dataclass(frozen=True)
+class SplitterDecl:
+    """A ``splitter:`` block (features §5.1): every step, particles where ``condition`` holds
+    are replaced by a ring (2-D) or zig-zag ring (3-D) of daughters.
+
+    ``values`` holds the SFL keys (``condition``, ``smoothing_ratio``,
+    ``separation_parameter``, ``daughters``, ``parent``, ``rotation``); ``radius_field`` and
+    ``mass_field`` name fields; ``passive`` and ``active`` name optional flag fields.
+    """
+
+    values: dict[str, Text] = field(hash=False)
+    radius_field: str
+    mass_field: str
+    passive: str | None
+    active: str | None
+    at: Located
+
+
+MERGER_DEFAULTS = {  # features §5.3
+    "condition": "false",
+    "neighbor_condition": "true",
+    "max_neighbor_distance": "1e12",
+}
+
+
+@dataclass(frozen=True)
+class MergerDecl:
+    """A ``merger:`` block (features §5.3): every step, particles where ``condition`` holds
+    merge with their two nearest eligible neighbours into two particles (``pairwise``: with
+    the nearest one into one particle, for comparison).
+
+    ``values`` holds the SFL keys; ``radius_field``, ``mass_field`` and ``velocity_field``
+    name fields.
+    """
+
+    values: dict[str, Text] = field(hash=False)
+    radius_field: str
+    mass_field: str
+    velocity_field: str
+    pairwise: bool
+    at: Located
+
+
 @dataclass(frozen=True)
 class EmitterDecl:
     """An ``emitter:`` block: every step where ``condition`` holds, one particle is added at
@@ -286,6 +338,8 @@ class Case:
     sinks: tuple[SinkDecl, ...] = ()
     emitters: tuple[EmitterDecl, ...] = ()
     springs: SpringsDecl | None = None
+    splitters: tuple[SplitterDecl, ...] = ()
+    mergers: tuple[MergerDecl, ...] = ()
 
     @property
     def folder(self) -> Path:
@@ -789,6 +843,76 @@ def _emitters(reader: _Reader, nodes, path, field_names: set[str]) -> tuple[Emit
     return tuple(out)
 
 
+def _splitters(reader: _Reader, nodes, path, field_names: set[str]) -> tuple[SplitterDecl, ...]:
+    names = {"radius_field": "h", "mass_field": "m", "passive": None, "active": None}
+    out = []
+    for i, node in enumerate(nodes):
+        sub = f"{path}[{i}]" if len(nodes) > 1 else path
+        m = reader.mapping(node, sub, dict.fromkeys([*SPLITTER_DEFAULTS, *names]))
+        values = _sfl_values(reader, m, sub, SPLITTER_DEFAULTS)
+        chosen = _field_names(reader, m, sub, names, field_names, "splitter")
+        out.append(
+            SplitterDecl(
+                values,
+                str(chosen["radius_field"]),
+                str(chosen["mass_field"]),
+                chosen["passive"],
+                chosen["active"],
+                reader.at(m, sub),
+            )
+        )
+    return tuple(out)
+
+
+def _field_names(reader: _Reader, m, sub: str, names: dict, field_names: set[str], what: str):
+    """The field-naming keys of a population block (``radius_field: h``, ...)."""
+    chosen: dict[str, str | None] = {}
+    for key, default_name in names.items():
+        node_ = m.get(key)
+        name = reader.scalar(node_, f"{sub}.{key}").strip() if node_ is not None else default_name
+        if name is not None and name not in field_names:
+            raise reader.at(node_ if node_ is not None else m, f"{sub}.{key}").error(
+                f"the {what}'s {key} '{name}' is not a field{did_you_mean(name, field_names)}",
+                hint=f"declare a field '{name}' under workspace.fields or name another one",
+            )
+        chosen[key] = name
+    return chosen
+
+
+def _sfl_values(reader: _Reader, m, sub: str, defaults: dict) -> dict[str, Text]:
+    values = {}
+    for key, default in defaults.items():
+        value = m.get(key)
+        values[key] = (
+            reader.sfl(value, f"{sub}.{key}")
+            if value is not None
+            else Text(parse(default), reader.at(m, f"{sub}.{key}"))
+        )
+    return values
+
+
+def _mergers(reader: _Reader, nodes, path, field_names: set[str]) -> tuple[MergerDecl, ...]:
+    names = {"radius_field": "h", "mass_field": "m", "velocity_field": "v"}
+    out = []
+    for i, node in enumerate(nodes):
+        sub = f"{path}[{i}]" if len(nodes) > 1 else path
+        m = reader.mapping(node, sub, dict.fromkeys([*MERGER_DEFAULTS, *names, "pairwise"]))
+        values = _sfl_values(reader, m, sub, MERGER_DEFAULTS)
+        chosen = _field_names(reader, m, sub, names, field_names, "merger")
+        pair = m.get("pairwise")
+        out.append(
+            MergerDecl(
+                values,
+                str(chosen["radius_field"]),
+                str(chosen["mass_field"]),
+                str(chosen["velocity_field"]),
+                reader.boolean(pair, f"{sub}.pairwise") if pair is not None else False,
+                reader.at(m, sub),
+            )
+        )
+    return tuple(out)
+
+
 def _initial_condition(reader: _Reader, node, path) -> InitialCondition:
     m = reader.mapping(node, path, {"file": None, "frame": None})
     if m.get("file") is None:
@@ -827,10 +951,15 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
         "output": None,
         "sink": None,
         "emitter": None,
+        "splitter": None,
+        "merger": None,
     }
     sim_keys.update(NOT_SUPPORTED_SIMULATION)
     sim = reader.mapping(
-        root.get("simulation"), "simulation", sim_keys, repeatable={"output", "sink", "emitter"}
+        root.get("simulation"),
+        "simulation",
+        sim_keys,
+        repeatable={"output", "sink", "emitter", "splitter", "merger"},
     )
     ic_node = sim.get("initial_condition")
     initial = (
@@ -938,9 +1067,14 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
     emitters = _emitters(
         reader, sim.get_all("emitter"), "simulation.emitter", {f.name for f in fields}
     )
-    if (sinks or emitters) and domain is None:
+    splitters = _splitters(
+        reader, sim.get_all("splitter"), "simulation.splitter", {f.name for f in fields}
+    )
+    mergers = _mergers(reader, sim.get_all("merger"), "simulation.merger", {f.name for f in fields})
+    if (sinks or emitters or splitters or mergers) and domain is None:
         raise reader.at(sim, "simulation").error(
-            "sinks and emitters need particles: add a particle_system with a domain"
+            "sinks, emitters, splitters and mergers need particles: add a particle_system "
+            "with a domain"
         )
     return Case(
         file=file,
@@ -959,6 +1093,8 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
         sinks=sinks,
         emitters=emitters,
         springs=springs,
+        splitters=splitters,
+        mergers=mergers,
     )
 
 

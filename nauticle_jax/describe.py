@@ -28,15 +28,16 @@ def describe_plan(scene) -> str:
         lines.append("  particles: none (variables only)")
     lines.append(f"  precision: {plan.dtype}")
     if plan.population:
-        from .plan import EmitterPlan, SinkPlan
+        from .plan import EmitterPlan, SinkPlan, SplitterPlan
 
-        blocks = [
-            f"sink where {b.condition}"
-            if isinstance(b, SinkPlan)
-            else f"emitter of {b.count} particles when {b.condition}"
-            for b in plan.schedule
-            if isinstance(b, (SinkPlan, EmitterPlan))
-        ]
+        blocks = []
+        for b in plan.schedule:
+            if isinstance(b, SinkPlan):
+                blocks.append(f"sink where {b.condition}")
+            elif isinstance(b, EmitterPlan):
+                blocks.append(f"emitter of {b.count} particles when {b.condition}")
+            elif isinstance(b, SplitterPlan):
+                blocks.append(f"splitter into {b.daughters} daughters where {b.condition}")
         lines.append(
             f"  particles come and go: {plan.capacity} slots (alive mask, carried "
             f"id and gid); at the start of every step: {_list(blocks)}"

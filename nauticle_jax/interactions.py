@@ -80,6 +80,15 @@ class PairContext:
         self.geometry()
         return nb.gather(self.nl, values, parity)
 
+    def real_neighbours(self) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """The real (not mirrored) neighbours within the list's radius: slots ``(N, K)``
+        int32 (-1 where none), distances ``(N, K)`` and the mask ``(N, K)``; for blocks that
+        pair particles with particles (merging)."""
+        _, dist, valid = self.geometry()
+        idx = self.nl.idx
+        real = valid & (idx < self.nl.n_particles) & (dist < self.owner.radius)
+        return jnp.where(real, idx, -1), dist, real
+
     def is_asymmetric(self, name: str) -> bool:
         return name in self.owner.asymmetric
 

@@ -26,13 +26,22 @@ import numpy as np
 from operators.requirements import Bonds
 from sfl import Expression, parse
 from sfl.ast import Name
-from sfl.errors import SFLArgumentError, UnknownSymbolError, did_you_mean
+from sfl.errors import SFLArgumentError, SFLError, UnknownSymbolError, did_you_mean
 from sfl.registry import Registry
 
 from . import generation
 from .analysis import PairNeed
 from .analysis import analyse as analyse_expression
-from .case import BUILTIN_SYMBOLS, Case, Definition, DomainDecl, IterateDecl, Located, Text
+from .case import (
+    BUILTIN_SYMBOLS,
+    Case,
+    Definition,
+    DomainDecl,
+    IterateDecl,
+    Located,
+    SplitterDecl,
+    Text,
+)
 from .domain import BOUNDARY_KINDS, Domain
 from .hostcontext import HostContext, unit_vectors
 
@@ -108,6 +117,58 @@ class EmitterPlan:
     condition: Expression
     initializer: tuple[tuple[str, Expression, str], ...]  # (field, value, where)
     where: str
+
+
+@dataclass(frozen=True)
+class SplitterPlan:
+    """A population block (features §5.1-5.2): where ``condition`` holds, a particle splits
+    into a ring of daughters. ``daughters`` is known before the run (it bounds the slots a
+    split takes); the other values are per-particle expressions."""
+
+    daughters: int
+    condition: Expression
+    smoothing_ratio: Expression
+    separation_parameter: Expression
+    parent: Expression
+    rotation: Expression
+    radius_field: str
+    mass_field: str
+    passive: str | None
+    active: str | None
+    where: str
+
+    def expressions(self):
+        """(key, expression) of the per-particle values, in evaluation order."""
+        return (
+            ("condition", self.condition),
+            ("smoothing_ratio", self.smoothing_ratio),
+            ("separation_parameter", self.separation_parameter),
+            ("parent", self.parent),
+            ("rotation", self.rotation),
+        )
+
+
+@dataclass(frozen=True)
+class MergerPlan:
+    """A population block (features §5.3-5.4): where ``condition`` holds, a particle merges
+    with its two nearest eligible neighbours into two (``pairwise``: with one, into one)."""
+
+    condition: Expression
+    neighbor_condition: Expression
+    max_neighbor_distance: Expression
+    radius_field: str
+    mass_field: str
+    velocity_field: str
+    pairwise: bool
+    where: str
+
+    def expressions(self):
+        """(key, expression) of the per-particle values, in evaluation order."""
+        return (
+            ("condition", self.condition),
+            ("neighbor_condition", self.neighbor_condition),
+            ("max_neighbor_distance", self.max_neighbor_distance),
+        )
 
 
 @dataclass(frozen=True)
@@ -273,7 +334,9 @@ class Plan:
     @property
     def population(self) -> bool:
         """True when particles come and go (sinks, emitters): an alive mask and carried ids."""
-        return any(isinstance(b, (SinkPlan, EmitterPlan)) for b in self.schedule)
+        return any(
+            isinstance(b, (SinkPlan, EmitterPlan, SplitterPlan, MergerPlan)) for b in self.schedule
+        )
 
     @property
     def pair_kinds(self) -> frozenset[type]:
@@ -309,6 +372,10 @@ class Plan:
                 yield "emitter", b.condition, b.where
                 for name, expr, where in b.initializer:
                     yield f"emitter initializer {name}", expr, where
+            elif isinstance(b, (SplitterPlan, MergerPlan)):
+                kind = "splitter" if isinstance(b, SplitterPlan) else "merger"
+                for key, expr in b.expressions():
+                    yield f"{kind} {key}", expr, f"{b.where}.{key}"
         if self.integrate:
             for r in self.integrate.rates:
                 yield f"d{r.name}/dt", r.rate, r.where
@@ -375,6 +442,40 @@ def _integer(value: float, at: Located, what: str, minimum: int = 0) -> int:
     if value != int(value) or value < minimum:
         raise at.error(f"{what} must be an integer >= {minimum}, got {value:g}")
     return int(value)
+
+
+def _plan_splitter(decl, host, dim: int) -> SplitterPlan:
+    """The splitter's plan: ``daughters`` evaluated before the run, the rest kept as SFL."""
+    v = decl.values
+    where = decl.at.describe()
+    if dim not in (2, 3):
+        raise decl.at.error(
+            f"splitting places its daughters on a ring (2-D) or a zig-zag ring (3-D); this "
+            f"scene is {dim}-D"
+        )
+    host.purpose = "the number of daughters"
+    text = v["daughters"]
+    try:
+        value = _scalar(host.evaluate(text), text.at, "daughters")
+    except SFLError as err:
+        raise text.at.error(
+            f"daughters must be known before the run (it sets how many slots a split takes): "
+            f"{err.message}"
+        ) from None
+    daughters = _integer(value, text.at, "daughters", 2 if dim == 2 else 1)
+    return SplitterPlan(
+        daughters=daughters,
+        condition=v["condition"].expr,
+        smoothing_ratio=v["smoothing_ratio"].expr,
+        separation_parameter=v["separation_parameter"].expr,
+        parent=v["parent"].expr,
+        rotation=v["rotation"].expr,
+        radius_field=decl.radius_field,
+        mass_field=decl.mass_field,
+        passive=decl.passive,
+        active=decl.active,
+        where=where,
+    )
 
 
 def _check_order(variables: list[Definition], fields) -> None:
@@ -622,6 +723,27 @@ def make_plan(
         population.append(
             EmitterPlan(k, 0, em.condition.expr, tuple(init), em.condition.at.describe())
         )
+    for sp in case.splitters:
+        for text in sp.values.values():
+            analyse(text.expr, text.at.describe())
+        population.append(sp)  # a SplitterPlan once its daughters are known (below)
+    for mg in case.mergers:
+        for text in mg.values.values():
+            analyse(text.expr, text.at.describe())
+        v = mg.values
+        population.append(
+            MergerPlan(
+                condition=v["condition"].expr,
+                neighbor_condition=v["neighbor_condition"].expr,
+                max_neighbor_distance=v["max_neighbor_distance"].expr,
+                radius_field=mg.radius_field,
+                mass_field=mg.mass_field,
+                velocity_field=mg.velocity_field,
+                pairwise=mg.pairwise,
+                where=mg.at.describe(),
+            )
+        )
+        flags["neighbours"] = True  # partners are searched in the neighbour list
     schedule = population + schedule
     if population:  # new particles need every value carried, and they move into free slots
         written |= set(field_names) | {"r"}
@@ -657,6 +779,8 @@ def make_plan(
                     roots |= _names(part.expr)
         if case.capacity is not None:
             roots |= _names(case.capacity.expr)
+    for sp in case.splitters:  # the number of daughters sets the slots a split takes
+        roots |= _names(sp.values["daughters"].expr)
     if case.springs is not None:  # springs values are read on the host, before the run
         for key in ("initial_length", "strength", "damping"):
             part = getattr(case.springs, key)
@@ -674,6 +798,11 @@ def make_plan(
     all_exprs += [f.value.expr for f in case.fields] + [v.value.expr for v in variables]
     all_exprs += [c.value.expr for c in constants]
     all_exprs += [t.expr for o in case.outputs for t in (o.data, o.time, o.condition)]
+    all_exprs += [sk.condition.expr for sk in case.sinks]
+    all_exprs += [em.condition.expr for em in case.emitters]
+    all_exprs += [t.expr for em in case.emitters for _, t in em.initializer]
+    all_exprs += [t.expr for sp in case.splitters for t in sp.values.values()]
+    all_exprs += [t.expr for mg in case.mergers for t in mg.values.values()]
     if case.integrate is not None:
         all_exprs += [r.rate.expr for r in case.integrate.rates]
         all_exprs += [e.equation.rhs for e in case.integrate.stage]
@@ -745,11 +874,20 @@ def make_plan(
             for b in schedule
         ]
         host.values = values
+    schedule = [
+        _plan_splitter(b, host, dim or 0) if isinstance(b, SplitterDecl) else b for b in schedule
+    ]
+    if case.mergers and dim not in (2, 3):
+        raise case.mergers[0].at.error(
+            f"merging fits 2-D or 3-D Gaussian kernels to its particles; this scene is {dim}-D"
+        )
 
     # --- particle slots ---------------------------------------------------------------------
     capacity_override, capacity = capacity, n
     if case.emitters:  # room for four emissions of every emitter before the first growth
         capacity = n + 4 * sum(len(p) for p in emitter_points)
+    if case.splitters:  # room for splitting every particle once; runs grow beyond that
+        capacity += n
     if case.capacity is not None:
         host.purpose = "the capacity"
         at = case.capacity.at
@@ -765,7 +903,7 @@ def make_plan(
     if capacity > n and not population:
         if case.capacity is not None:
             notes.append(
-                f"capacity {capacity} is not used: no sink or emitter changes the "
+                f"capacity {capacity} is not used: no sink, emitter or splitter changes the "
                 f"particles, so the scene keeps its {n} slots"
             )
         capacity = n

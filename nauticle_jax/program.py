@@ -22,10 +22,19 @@ from sfl.errors import SFLArgumentError
 from sfl.evaluator import describe_shape, evaluate_expression
 from sfl.registry import Registry
 
-from . import population
+from . import population, splitting
 from .context import SceneContext, builtin_symbols
 from .errors import CaseError
-from .plan import EmitterPlan, IntegratePlan, IteratePlan, Plan, Setup, SinkPlan, with_shapes
+from .plan import (
+    EmitterPlan,
+    IntegratePlan,
+    IteratePlan,
+    Plan,
+    Setup,
+    SinkPlan,
+    SplitterPlan,
+    with_shapes,
+)
 from .providers import providers_for
 from .state import State
 
@@ -425,6 +434,8 @@ class Program:
                 population.sink(self, ctx, block)
             elif isinstance(block, EmitterPlan):
                 population.emitter(self, ctx, block)
+            elif isinstance(block, SplitterPlan):
+                splitting.split(self, ctx, block)
             elif isinstance(block, IntegratePlan):
                 self._integrate(ctx, block)
             elif isinstance(block, IteratePlan):
