@@ -61,7 +61,6 @@ SECTION_NAMES = {
 }
 
 NOT_SUPPORTED_SIMULATION = {
-    "merger": "adaptive particle refinement (merging)",
     "background": "background-grid interpolation",
     "solid": "STL solid walls",
     "time_series": "time-series input",

@@ -129,6 +129,12 @@ def cmd_run(args) -> int:
             f"warning: iterate block '{block}' did not converge in {steps} of the run's steps "
             "(it stopped at max_iterations)"
         )
+    counters = result.state.counters
+    if "merged" in counters:
+        merged, skipped = int(counters["merged"]), int(counters["merge_skipped"])
+        print(
+            f"mergers: {merged} merges; {skipped} triplets skipped (their radius did not converge)"
+        )
     return 0
 
 

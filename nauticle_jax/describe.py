@@ -28,7 +28,7 @@ def describe_plan(scene) -> str:
         lines.append("  particles: none (variables only)")
     lines.append(f"  precision: {plan.dtype}")
     if plan.population:
-        from .plan import EmitterPlan, SinkPlan, SplitterPlan
+        from .plan import EmitterPlan, MergerPlan, SinkPlan, SplitterPlan
 
         blocks = []
         for b in plan.schedule:
@@ -38,6 +38,9 @@ def describe_plan(scene) -> str:
                 blocks.append(f"emitter of {b.count} particles when {b.condition}")
             elif isinstance(b, SplitterPlan):
                 blocks.append(f"splitter into {b.daughters} daughters where {b.condition}")
+            elif isinstance(b, MergerPlan):
+                kind = "pairs (2 -> 1)" if b.pairwise else "triplets (3 -> 2)"
+                blocks.append(f"merger of {kind} where {b.condition}")
         lines.append(
             f"  particles come and go: {plan.capacity} slots (alive mask, carried "
             f"id and gid); at the start of every step: {_list(blocks)}"

@@ -22,13 +22,14 @@ from sfl.errors import SFLArgumentError
 from sfl.evaluator import describe_shape, evaluate_expression
 from sfl.registry import Registry
 
-from . import population, splitting
+from . import merger, population, splitting
 from .context import SceneContext, builtin_symbols
 from .errors import CaseError
 from .plan import (
     EmitterPlan,
     IntegratePlan,
     IteratePlan,
+    MergerPlan,
     Plan,
     Setup,
     SinkPlan,
@@ -271,6 +272,7 @@ class Program:
             alive = jnp.ones((self.n,), bool)
         counters = {unconverged_key(b.name): jnp.zeros((), jnp.int32) for b in self.plan.iterations}
         counters.update(population.initial_counters(self.plan))
+        counters.update(merger.initial_counters(self.plan))
         state = State(
             fields=carried,
             variables=variables,
@@ -436,6 +438,8 @@ class Program:
                 population.emitter(self, ctx, block)
             elif isinstance(block, SplitterPlan):
                 splitting.split(self, ctx, block)
+            elif isinstance(block, MergerPlan):
+                merger.merge(self, ctx, block)
             elif isinstance(block, IntegratePlan):
                 self._integrate(ctx, block)
             elif isinstance(block, IteratePlan):

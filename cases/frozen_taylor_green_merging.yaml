@@ -1,0 +1,57 @@
+# Frozen Taylor-Green vortex under gradual derefinement (the dissertation's section 3.3.1,
+# figures 3.4-3.5): the particles never move; every step, every particle starts a merge
+# until about ten are left. Nothing else changes the velocities, so the total angular
+# momentum sum m (x v_y - y v_x) can change only through the merging.
+#
+#   v0 = (sin(pi (x - 1/2)) cos(pi (y - 1/2)), -cos(pi (x - 1/2)) sin(pi (y - 1/2)))
+#   on an N x N lattice of the origin-centred unit square, m = rho dx^2, h = 3 dx
+#
+# Differences from the dissertation's run: N = 45 instead of 209. Merge partners are
+# searched in the neighbour list, whose radius (the cell size 0.5) must reach the last
+# particles' spacing; at N = 209 the first steps would then hold ~10^4 neighbours per
+# particle (a dense list of ~10^9 entries). The output series angular_momentum.txt has the
+# live particle count in its first column and the total angular momentum in the second
+# (figure 3.5's axes).
+#
+# Checks (tests/physics/test_frozen_taylor_green.py): with triplets (3 -> 2) the angular
+# momentum stays at its initial value to round-off while the count falls by at most a third
+# per step (measured at N = 45: 2025 -> 11 particles in 17 steps, 0.258012249918204 to the
+# last digit; 4 triplets skipped because their radius solve did not converge); with
+# `pairwise: true` (2 -> 1) it falls with the count (0.2580 -> 0.2306 at 12 particles,
+# after 10 steps).
+simulation:
+  case:
+    workspace:
+      constants:
+        - N: 45
+        - dx: 1/N
+        - rho: 1
+      variables:
+        - dt: 1
+        - T: 0
+      particle_system:
+        domain:
+          cell_size: 0.5|0.5
+          minimum: -2|-2
+          maximum: 2|2
+          boundary: cutoff|cutoff
+        grid:
+          gid: 0
+          gpos: -0.5|-0.5
+          gsize: 1|1
+          gip_dist: dx|dx
+      fields:
+        - m: rho*dx^2
+        - h: 3*dx
+        - v: sin(pi*(elem(r,0,0)-0.5))*cos(pi*(elem(r,1,0)-0.5))|-cos(pi*(elem(r,0,0)-0.5))*sin(pi*(elem(r,1,0)-0.5))
+    equations:
+      - clock: T = T + dt
+  merger:
+    condition: gt(numparticles, 12)
+  output:
+    file: angular_momentum.txt
+    time: numparticles
+    data: fsum(m*(elem(r,0,0)*elem(v,1,0) - elem(r,1,0)*elem(v,0,0)))
+  parameter_space:
+    simulated_time: 30
+    print_interval: 1

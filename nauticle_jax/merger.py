@@ -1,0 +1,178 @@
+"""The merger block (features §5.3-5.4): particles coalesce, 3 -> 2 (or 2 -> 1 for comparison).
+
+Inside the jitted step, vectorised over all candidates:
+
+1. ``condition`` selects the living candidates; partners must satisfy
+   ``neighbor_condition`` and be closer than their ``max_neighbor_distance``. Each candidate
+   takes its two nearest such neighbours from the neighbour list (within its radius, the
+   original's cell stencil; mirrored ghosts are not partners).
+2. Triplets that share no particle are chosen in parallel
+   (:func:`~nauticle_jax.merging.resolve_triplets`, the same selection as the original's
+   serial pass in index order).
+3. Each triplet becomes two particles (:func:`~nauticle_jax.merging.merge_triplets`: mass,
+   centre of mass, linear and angular momentum conserved). Both are copies of the first
+   partner (every other field, its history included, as the original), with the new mass,
+   radius, position, velocity and fresh ids; they take the slots of the candidate and of its
+   first partner, and the second partner's slot is freed. A triplet whose radius solve does
+   not converge is skipped and counted (``counters["merge_skipped"]``); merges are counted
+   in ``counters["merged"]``.
+4. ``pairwise: true``: each candidate merges with its nearest partner into one particle
+   (:func:`~nauticle_jax.merging.merge_pairs`, which loses the pair's angular momentum),
+   placed in the candidate's slot as a copy of the candidate; the partner's slot is freed.
+
+Merging never needs free slots. Partner positions are taken as ``x_i + r_ji`` (periodic
+images included), and the new particles are wrapped, mirrored or cut off like any moved
+particle. Their ``periodic_jump`` is therefore the candidate's (plus the wraps of the new
+positions), not the first partner's, so their unwrapped positions lie next to the candidate's.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from sfl import SFLShapeError
+from sfl.evaluator import describe_shape, evaluate_expression
+
+from . import merging
+from .errors import CaseError
+from .population import NEXT_ID
+
+MERGED = "merged"
+SKIPPED = "merge_skipped"
+
+
+def initial_counters(plan) -> dict[str, jax.Array]:
+    """The merge counters of the initial state (empty without merger blocks)."""
+    from .plan import MergerPlan
+
+    if not any(isinstance(b, MergerPlan) for b in plan.schedule):
+        return {}
+    return {MERGED: jnp.zeros((), jnp.int32), SKIPPED: jnp.zeros((), jnp.int32)}
+
+
+def _per_particle(ctx, expr, where: str):
+    ctx.per_particle = True
+    val = evaluate_expression(expr, ctx, where=where)
+    if val.tshape != ():
+        raise SFLShapeError.covering(
+            expr,
+            f"this merger value must be a scalar per particle, but it gives "
+            f"{describe_shape(val.tshape)}",
+            where,
+        )
+    return jnp.asarray(ctx.per_particle_data(val), ctx.dtype).reshape(ctx.n)
+
+
+def _nearest(score: jax.Array, count: int) -> tuple[jax.Array, jax.Array]:
+    """Columns of the ``count`` smallest scores per row, ``(N, count)``, and whether each
+    is finite (a partner was found)."""
+    n, k = score.shape
+    if k < count:  # fewer list columns than partners wanted
+        score = jnp.concatenate([score, jnp.full((n, count - k), jnp.inf, score.dtype)], axis=1)
+    neg, col = jax.lax.top_k(-score, count)
+    return jnp.minimum(col, k - 1), jnp.isfinite(neg)
+
+
+def merge(program, ctx, block) -> None:
+    """Apply one merger block to the step's context (see the module docstring)."""
+    pc = ctx.interactions
+    assert pc is not None, "a scene with a merger builds a neighbour list (plan.py)"
+    n, dtype = ctx.n, ctx.dtype
+    i32 = jnp.int32
+    alive = ctx.alive()
+    values = {key: _per_particle(ctx, e, f"{block.where}.{key}") for key, e in block.expressions()}
+    fields = ctx.fields
+    for key in ("radius_field", "mass_field"):
+        if fields[getattr(block, key)].ndim != 1:
+            raise CaseError(
+                f"the merger's {key} '{getattr(block, key)}' must be a scalar field",
+                hint=f"at {block.where}",
+            )
+    velocity = fields[block.velocity_field]
+    if velocity.shape != fields["r"].shape:
+        raise CaseError(
+            f"the merger's velocity_field '{block.velocity_field}' must be a vector field like r",
+            hint=f"at {block.where}",
+        )
+    wants = (values["condition"] != 0) & alive
+    slots, dist, real = pc.real_neighbours()  # (N, K)
+    safe = jnp.where(real, slots, 0)
+    partner_ok = (
+        real
+        & (values["neighbor_condition"][safe] != 0)
+        & (dist < values["max_neighbor_distance"][safe])
+    )
+    count = 1 if block.pairwise else 2
+    col, found = _nearest(jnp.where(partner_ok, dist, jnp.inf), count)
+    partners = jnp.where(found, jnp.take_along_axis(slots, col, axis=1), -1)  # (N, count)
+    wants = wants & jnp.all(found, axis=1)
+    me = jnp.arange(n, dtype=i32)
+    if block.pairwise:  # a private third member per candidate: pairs conflict only by pairs
+        chosen = merging.resolve_triplets(me, partners[:, 0], me + n, wants, num_particles=2 * n)
+    else:
+        chosen = merging.resolve_triplets(
+            me, partners[:, 0], partners[:, 1], wants, num_particles=n
+        )
+    r_ji, _, _ = pc.geometry()
+    r = fields["r"]
+    r2 = r[:, None] if r.ndim == 1 else r
+    offsets = jnp.take_along_axis(r_ji, col[:, :, None], axis=1)  # (N, count, d)
+    x = jnp.concatenate([r2[:, None, :], r2[:, None, :] + offsets], axis=1)
+    members = jnp.concatenate([me[:, None], jnp.maximum(partners, 0)], axis=1)
+    v2 = velocity[:, None] if velocity.ndim == 1 else velocity
+    v = v2[members]
+    m = fields[block.mass_field][members]
+    h = fields[block.radius_field][members]
+    out: merging.PairMerge | merging.TripletMerge
+    if block.pairwise:
+        out = merging.merge_pairs(x, v, m, h)
+        new_x, new_v = out.x[:, None, :], out.v[:, None, :]
+    else:
+        out = merging.merge_triplets(x, v, m, h)
+        new_x, new_v = out.x, out.v
+    done = chosen.accepted & out.ok
+    skipped = chosen.accepted & ~out.ok
+    # destinations: the candidate's slot, then (triplets) its first partner's
+    template = me if block.pairwise else members[:, 1]
+    dest = [jnp.where(done, me, n)] + ([] if block.pairwise else [jnp.where(done, template, n)])
+    freed = jnp.where(done, members[:, -1], n)
+
+    def write(old, values_per_new):
+        """Scatter one value per new particle (k-th destination) into ``old``."""
+        for k, d in enumerate(dest):
+            old = old.at[d].set(values_per_new[k].astype(old.dtype), mode="drop")
+        return old
+
+    for name, value in list(fields.items()):
+        if name == "periodic_jump":  # the new positions are unwrapped about the candidate
+            fields[name] = write(value, [value[me]] * len(dest))
+        elif name != "id":
+            fields[name] = write(value, [value[template]] * len(dest))
+    for name in list(ctx.history):
+        if ctx.history[name].shape[:1] == (n,):
+            ctx.history[name] = write(ctx.history[name], [ctx.history[name][template]] * len(dest))
+    positions = [new_x[:, k] for k in range(len(dest))]
+    speeds = [new_v[:, k] for k in range(len(dest))]
+    if r.ndim == 1:
+        positions, speeds = [p[:, 0] for p in positions], [s[:, 0] for s in speeds]
+    fields["r"] = write(fields["r"], positions)
+    fields[block.velocity_field] = write(fields[block.velocity_field], speeds)
+    fields[block.mass_field] = write(fields[block.mass_field], [out.m] * len(dest))
+    fields[block.radius_field] = write(fields[block.radius_field], [out.h] * len(dest))
+    rank = jnp.cumsum(done.astype(i32), dtype=i32) - 1
+    start = ctx.counters[NEXT_ID] + len(dest) * rank
+    fields["id"] = write(fields["id"], [(start + k).astype(dtype) for k in range(len(dest))])
+    merges = jnp.sum(done.astype(i32), dtype=i32)
+    ctx.counters[NEXT_ID] = (ctx.counters[NEXT_ID] + len(dest) * merges).astype(i32)
+    ctx.counters[MERGED] = (ctx.counters[MERGED] + merges).astype(i32)
+    ctx.counters[SKIPPED] = (ctx.counters[SKIPPED] + jnp.sum(skipped.astype(i32))).astype(i32)
+    kept = alive.at[freed].set(False, mode="drop")
+    fields["id"] = jnp.where(kept, fields["id"], -1)
+    new_r, alive_after, jumps = program._restrict(fields["r"], kept)
+    fields["r"] = new_r
+    if "periodic_jump" in fields:
+        fields["periodic_jump"] = fields["periodic_jump"] + jumps
+    assert alive_after is not None  # a merging scene carries an alive mask
+    fields["id"] = jnp.where(alive_after, fields["id"], -1)
+    program.set_alive(ctx, alive_after)  # also drops every cached pair term (r moved)
