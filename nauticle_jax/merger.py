@@ -20,7 +20,8 @@ Inside the jitted step, vectorised over all candidates:
    (:func:`~nauticle_jax.merging.merge_pairs`, which loses the pair's angular momentum),
    placed in the candidate's slot as a copy of the candidate; the partner's slot is freed.
 
-Merging never needs free slots. Partner positions are taken as ``x_i + r_ji`` (periodic
+Steps without a candidate skip the block's work (a ``lax.cond``). Merging never needs free
+slots. Partner positions are taken as ``x_i + r_ji`` (periodic
 images included), and the new particles are wrapped, mirrored or cut off like any moved
 particle. Their ``periodic_jump`` is therefore the candidate's (plus the wraps of the new
 positions), not the first partner's, so their unwrapped positions lie next to the candidate's.
@@ -36,7 +37,7 @@ from sfl.evaluator import describe_shape, evaluate_expression
 
 from . import merging
 from .errors import CaseError
-from .population import NEXT_ID
+from .population import NEXT_ID, when
 
 MERGED = "merged"
 SKIPPED = "merge_skipped"
@@ -75,13 +76,22 @@ def _nearest(score: jax.Array, count: int) -> tuple[jax.Array, jax.Array]:
 
 
 def merge(program, ctx, block) -> None:
-    """Apply one merger block to the step's context (see the module docstring)."""
+    """Apply one merger block to the step's context (see the module docstring).
+
+    The per-particle values are evaluated every step; the search and the merges run only
+    in steps with a candidate (``population.when``).
+    """
+    values = {key: _per_particle(ctx, e, f"{block.where}.{key}") for key, e in block.expressions()}
+    wants = (values["condition"] != 0) & ctx.alive()
+    when(program, ctx, jnp.any(wants), lambda: _merge(program, ctx, block, values, wants))
+
+
+def _merge(program, ctx, block, values, wants) -> None:
     pc = ctx.interactions
     assert pc is not None, "a scene with a merger builds a neighbour list (plan.py)"
     n, dtype = ctx.n, ctx.dtype
     i32 = jnp.int32
     alive = ctx.alive()
-    values = {key: _per_particle(ctx, e, f"{block.where}.{key}") for key, e in block.expressions()}
     fields = ctx.fields
     for key in ("radius_field", "mass_field"):
         if fields[getattr(block, key)].ndim != 1:
@@ -95,7 +105,6 @@ def merge(program, ctx, block) -> None:
             f"the merger's velocity_field '{block.velocity_field}' must be a vector field like r",
             hint=f"at {block.where}",
         )
-    wants = (values["condition"] != 0) & alive
     slots, dist, real = pc.real_neighbours()  # (N, K)
     safe = jnp.where(real, slots, 0)
     partner_ok = (

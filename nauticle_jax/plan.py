@@ -886,8 +886,8 @@ def make_plan(
     capacity_override, capacity = capacity, n
     if case.emitters:  # room for four emissions of every emitter before the first growth
         capacity = n + 4 * sum(len(p) for p in emitter_points)
-    if case.splitters:  # room for splitting every particle once; runs grow beyond that
-        capacity += n
+    if case.splitters:  # room for a quarter more; runs grow beyond that (every slot costs)
+        capacity += -(-n // 4)
     if case.capacity is not None:
         host.purpose = "the capacity"
         at = case.capacity.at

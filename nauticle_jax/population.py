@@ -22,6 +22,7 @@ Both blocks run at the start of a step, sinks before emitters, as in the origina
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -87,6 +88,49 @@ def _global_value(ctx, expr, where: str):
     if val.per_particle:
         data = data[jnp.argmax(ctx.alive())]
     return data.reshape(()) != 0
+
+
+def when(program, ctx, active, apply) -> None:
+    """Run a population update ``apply()`` only in steps where ``active`` (a traced bool) holds.
+
+    ``apply`` changes ``ctx.fields``, ``ctx.history``, ``ctx.counters`` and the alive mask
+    (through ``program.set_alive``); it runs inside ``lax.cond``, so a step without
+    candidates skips its work. Values traced inside the branch do not leak: the pair cache is
+    restored afterwards and the alive mask is set again outside. Evaluate anything that
+    draws random numbers *before*, outside the branch, so that both branches agree on the
+    draws.
+    """
+    pc = ctx.interactions
+    snap = None if pc is None else pc.snapshot()
+    builtins = ctx.builtins
+
+    def load(carry):
+        fields, history, counters, alive = carry
+        ctx.fields.clear()
+        ctx.fields.update(fields)
+        ctx.history.clear()
+        ctx.history.update(history)
+        ctx.counters.clear()
+        ctx.counters.update(counters)
+        ctx._alive = alive
+
+    def save():
+        return (dict(ctx.fields), dict(ctx.history), dict(ctx.counters), ctx.alive())
+
+    def yes(carry):
+        load(carry)
+        apply()
+        out = save()
+        if pc is not None:
+            pc.restore(snap)
+            ctx.interactions = pc
+        return out
+
+    start = save()
+    result = jax.lax.cond(active, yes, lambda carry: carry, start)
+    load(result)
+    ctx.builtins = builtins
+    program.set_alive(ctx, result[3])
 
 
 def sink(program, ctx, block) -> None:

@@ -20,7 +20,8 @@ Inside the jitted step, vectorised over all candidates at once (no loop over par
 New particles take the free slots with the lowest indices, in candidate order; slots
 freed by removed parents are reused only from the next step on. If the free slots cannot
 take every daughter of the step, nothing is split and ``capacity_needed`` records the need
-(a run then redoes the frame with more slots; a sweep or rollout raises). Daughters outside
+(a run then redoes the frame with more slots; a sweep or rollout raises). Steps without a
+candidate skip the block's work (a ``lax.cond``). Daughters outside
 the domain are wrapped, mirrored or cut off like any moved particle.
 
 Mass and momentum are conserved (velocities are copied); no other field is rescaled, as
@@ -37,7 +38,7 @@ from sfl import SFLShapeError
 from sfl.evaluator import describe_shape, evaluate_expression
 
 from .errors import CaseError
-from .population import NEEDED, NEXT_ID
+from .population import NEEDED, NEXT_ID, when
 
 
 def _per_particle(ctx, expr, where: str):
@@ -55,12 +56,20 @@ def _per_particle(ctx, expr, where: str):
 
 
 def split(program, ctx, block) -> None:
-    """Apply one splitter block to the step's context (see the module docstring)."""
+    """Apply one splitter block to the step's context (see the module docstring).
+
+    The per-particle values (random rotations included) are evaluated every step; the
+    split itself runs only in steps with a candidate (``population.when``).
+    """
+    values = {key: _per_particle(ctx, e, f"{block.where}.{key}") for key, e in block.expressions()}
+    cand = (values["condition"] != 0) & ctx.alive()
+    when(program, ctx, jnp.any(cand), lambda: _split(program, ctx, block, values, cand))
+
+
+def _split(program, ctx, block, values, cand) -> None:
     dim, dtype = program.plan.dim, ctx.dtype
     i32 = jnp.int32
     alive = ctx.alive()
-    values = {key: _per_particle(ctx, e, f"{block.where}.{key}") for key, e in block.expressions()}
-    cand = (values["condition"] != 0) & alive
     keep_parent = values["parent"] != 0
     d = block.daughters
     ring = jnp.full(ctx.n, d, i32) - (keep_parent.astype(i32) if dim == 2 else 0)

@@ -425,11 +425,11 @@ def by_id(state, name):
 
 def test_a_run_that_outgrows_its_slots_equals_one_with_enough_and_compiles_once():
     small = Scene(case_from_text(GROWTH))
-    assert small.plan.capacity == 8  # 2n by default
+    assert small.plan.capacity == 5  # n + n/4 by default
     grown = small.run()
     roomy_scene = Scene(case_from_text(GROWTH), capacity=128)
     roomy = roomy_scene.run()
-    assert grown.state.alive.shape[0] >= 108 > 8
+    assert grown.state.alive.shape[0] >= 108 > 5
     assert int(np.asarray(roomy.state.alive).sum()) == 108
     np.testing.assert_array_equal(by_id(grown.state, "id"), by_id(roomy.state, "id"))
     # generations of ids 4-15, 16-51, then 52-159 (the parents are removed)
@@ -445,7 +445,7 @@ def test_a_run_that_outgrows_its_slots_equals_one_with_enough_and_compiles_once(
 
 def test_a_split_that_does_not_fit_does_nothing_and_a_rollout_names_the_capacity():
     scene = Scene(case_from_text(GROWTH))
-    # 4 parents want 12 new slots while their own 4 are still taken: 16 of 8
+    # 4 parents want 12 new slots while their own 4 are still taken: 16 of 5
     state = scene.step(scene.params, scene.state)
     np.testing.assert_array_equal(np.asarray(state.alive), np.asarray(scene.state.alive))
     np.testing.assert_array_equal(
