@@ -25,7 +25,8 @@ class SceneContext(Context):
     :class:`~sfl.Val` (NumPy for static constants, traced for parameters); ``builtins`` holds
     ``id``, ``gid``, ``numparticles``, ``write_case``, ... as ``Val``. ``interactions`` is the
     step's cell-list neighbourhood (None if the scene needs none); ``providers`` maps the
-    other pair requirement classes (``AllPairs``, ``Bonds``) to their providers.
+    other pair requirement classes (``AllPairs``, ``Bonds``, ``QueryPoints``) to their
+    providers.
     :meth:`pair_source` gives an operator the pairs its requirement names.
     """
 

@@ -104,15 +104,20 @@ class BondSource:
     alive: jax.Array | None
     dim: int
     domain: Domain
+    ids: jax.Array | None = None  # the carried id field when particles come and go
 
     def geometry(self) -> tuple[jax.Array, jax.Array, jax.Array]:
         """``r_ji = x_j - x_i`` ``(B, d)`` (i first, j second), ``dist`` ``(B,)`` (1 where
-        the bond is not valid) and ``valid`` ``(B,)`` (both ends alive, apart)."""
+        the bond is not valid) and ``valid`` ``(B,)`` (both ends alive, apart, and still the
+        particles the bond was made for: a freed slot may hold a new particle)."""
         r_ji = self.domain.displacement(self.r[self.second], self.r[self.first])
         d2 = jnp.sum(r_ji * r_ji, axis=-1)
         valid = d2 > 0
         if self.alive is not None:
             valid = valid & self.alive[self.first] & self.alive[self.second]
+        if self.ids is not None:  # initial particles have id == slot
+            same = (self.ids[self.first] == self.first) & (self.ids[self.second] == self.second)
+            valid = valid & same
         return r_ji, jnp.sqrt(jnp.where(valid, d2, 1.0)), valid
 
     def ends(self, values: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -151,6 +156,7 @@ class BondProvider:
             ctx.alive(),
             self.dim,
             self.domain,
+            ctx.fields.get("id"),
         )
 
     def describe(self) -> list[str]:

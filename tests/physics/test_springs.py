@@ -452,3 +452,34 @@ def test_spring_evaluated_in_a_scene_without_bonds():
     scene = nj.load("cases/kepler_two_body.yaml")
     with pytest.raises(SFLError, match="acts on bonded pairs, but the scene declares none"):
         scene.evaluate_global("spring(v)", scene.state)
+
+
+def test_a_bond_ends_with_its_particle_even_when_a_new_one_takes_the_slot(tmp_path):
+    """Particle 1 leaves through a sink and an emitted particle takes its slot: the bond
+    (0, 1) belonged to the old particle and pulls no more (bonds follow ids, not slots)."""
+    x = np.array([[1.0, 1.0], [2.5, 1.0], [1.0, 3.0]])
+    path = scene_2d(
+        tmp_path,
+        x,
+        np.array([[0, 1], [0, 2]]),
+        np.zeros((3, 2)),
+        {"initial_length": "1", "strength": "2", "damping": "0"},
+        fields=("f: 0|0",),
+        equations=("force: f = spring(v)",),
+    )
+    text = path.read_text().replace(
+        "  parameter_space:\n",
+        "  sink:\n    condition: eq(id, 1)\n"
+        "  emitter:\n    condition: eq(numparticles, 2)\n"
+        "    grid: {gid: 0, gpos: 2|0.5, gsize: 1|1, gip_dist: 1|1}\n"
+        "  parameter_space:\n",
+    )
+    path.write_text(text)
+    scene = nj.load(path, precision="double")
+    state = scene.step(scene.params, scene.state)
+    f = scene.fields(state)
+    ids = np.asarray(f["id"])
+    assert int(np.asarray(state.alive).sum()) == 3 and ids[1] == 3  # a new particle in slot 1
+    # only the bond (0, 2): length 2, rest length 1, k = 2 -> force 2 along +y on particle 0
+    np.testing.assert_allclose(np.asarray(f["f"])[0], [0.0, 2.0], atol=1e-14)
+    np.testing.assert_allclose(np.asarray(f["f"])[1], [0.0, 0.0], atol=1e-14)
