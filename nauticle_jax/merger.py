@@ -32,12 +32,9 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from sfl import SFLShapeError
-from sfl.evaluator import describe_shape, evaluate_expression
-
 from . import merging
 from .errors import CaseError
-from .population import NEXT_ID, when
+from .population import NEXT_ID, per_particle_scalar, when
 
 MERGED = "merged"
 SKIPPED = "merge_skipped"
@@ -50,19 +47,6 @@ def initial_counters(plan) -> dict[str, jax.Array]:
     if not any(isinstance(b, MergerPlan) for b in plan.schedule):
         return {}
     return {MERGED: jnp.zeros((), jnp.int32), SKIPPED: jnp.zeros((), jnp.int32)}
-
-
-def _per_particle(ctx, expr, where: str):
-    ctx.per_particle = True
-    val = evaluate_expression(expr, ctx, where=where)
-    if val.tshape != ():
-        raise SFLShapeError.covering(
-            expr,
-            f"this merger value must be a scalar per particle, but it gives "
-            f"{describe_shape(val.tshape)}",
-            where,
-        )
-    return jnp.asarray(ctx.per_particle_data(val), ctx.dtype).reshape(ctx.n)
 
 
 def _nearest(score: jax.Array, count: int) -> tuple[jax.Array, jax.Array]:
@@ -81,7 +65,10 @@ def merge(program, ctx, block) -> None:
     The per-particle values are evaluated every step; the search and the merges run only
     in steps with a candidate (``population.when``).
     """
-    values = {key: _per_particle(ctx, e, f"{block.where}.{key}") for key, e in block.expressions()}
+    values = {
+        key: per_particle_scalar(ctx, e, f"{block.where}.{key}", f"the merger value {key}")
+        for key, e in block.expressions()
+    }
     wants = (values["condition"] != 0) & ctx.alive()
     when(program, ctx, jnp.any(wants), lambda: _merge(program, ctx, block, values, wants))
 

@@ -133,19 +133,24 @@ def when(program, ctx, active, apply) -> None:
     program.set_alive(ctx, result[3])
 
 
-def sink(program, ctx, block) -> None:
-    """Remove the particles where the sink's condition holds."""
+def per_particle_scalar(ctx, expr, where: str, what: str) -> jnp.ndarray:
+    """A population block's per-particle value, ``(C,)`` in the scene's dtype; ``what``
+    names it in the error when it is not a scalar per particle."""
     ctx.per_particle = True
-    val = evaluate_expression(block.condition, ctx, where=block.where)
-    expr = block.condition
+    val = evaluate_expression(expr, ctx, where=where)
     if val.tshape != ():
         raise SFLShapeError.covering(
             expr,
-            f"a sink condition must be a scalar per particle, but this gives "
-            f"{describe_shape(val.tshape)}",
-            block.where,
+            f"{what} must be a scalar per particle, but this gives {describe_shape(val.tshape)}",
+            where,
         )
-    remove = (jnp.asarray(ctx.per_particle_data(val)).reshape(ctx.n) != 0) & ctx.alive()
+    return jnp.asarray(ctx.per_particle_data(val), ctx.dtype).reshape(ctx.n)
+
+
+def sink(program, ctx, block) -> None:
+    """Remove the particles where the sink's condition holds."""
+    condition = per_particle_scalar(ctx, block.condition, block.where, "a sink condition")
+    remove = (condition != 0) & ctx.alive()
     ctx.fields["id"] = jnp.where(remove, -1, ctx.fields["id"])
     program.set_alive(ctx, ctx.alive() & ~remove)
 

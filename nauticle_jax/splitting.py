@@ -34,25 +34,8 @@ import math
 
 import jax.numpy as jnp
 
-from sfl import SFLShapeError
-from sfl.evaluator import describe_shape, evaluate_expression
-
 from .errors import CaseError
-from .population import NEEDED, NEXT_ID, when
-
-
-def _per_particle(ctx, expr, where: str):
-    """A scalar per particle, ``(C,)``, in the scene's dtype."""
-    ctx.per_particle = True
-    val = evaluate_expression(expr, ctx, where=where)
-    if val.tshape != ():
-        raise SFLShapeError.covering(
-            expr,
-            f"this splitter value must be a scalar per particle, but it gives "
-            f"{describe_shape(val.tshape)}",
-            where,
-        )
-    return jnp.asarray(ctx.per_particle_data(val), ctx.dtype).reshape(ctx.n)
+from .population import NEEDED, NEXT_ID, per_particle_scalar, when
 
 
 def split(program, ctx, block) -> None:
@@ -61,7 +44,10 @@ def split(program, ctx, block) -> None:
     The per-particle values (random rotations included) are evaluated every step; the
     split itself runs only in steps with a candidate (``population.when``).
     """
-    values = {key: _per_particle(ctx, e, f"{block.where}.{key}") for key, e in block.expressions()}
+    values = {
+        key: per_particle_scalar(ctx, e, f"{block.where}.{key}", f"the splitter value {key}")
+        for key, e in block.expressions()
+    }
     cand = (values["condition"] != 0) & ctx.alive()
     when(program, ctx, jnp.any(cand), lambda: _split(program, ctx, block, values, cand))
 
