@@ -34,7 +34,7 @@ import jax.numpy as jnp
 
 from . import merging
 from .errors import CaseError
-from .population import NEXT_ID, per_particle_scalar, when
+from .population import NEXT_ID, per_particle_scalar, settle, when
 
 MERGED = "merged"
 SKIPPED = "merge_skipped"
@@ -163,12 +163,4 @@ def _merge(program, ctx, block, values, wants) -> None:
     ctx.counters[NEXT_ID] = (ctx.counters[NEXT_ID] + len(dest) * merges).astype(i32)
     ctx.counters[MERGED] = (ctx.counters[MERGED] + merges).astype(i32)
     ctx.counters[SKIPPED] = (ctx.counters[SKIPPED] + jnp.sum(skipped.astype(i32))).astype(i32)
-    kept = alive.at[freed].set(False, mode="drop")
-    fields["id"] = jnp.where(kept, fields["id"], -1)
-    new_r, alive_after, jumps = program._restrict(fields["r"], kept)
-    fields["r"] = new_r
-    if "periodic_jump" in fields:
-        fields["periodic_jump"] = fields["periodic_jump"] + jumps
-    assert alive_after is not None  # a merging scene carries an alive mask
-    fields["id"] = jnp.where(alive_after, fields["id"], -1)
-    program.set_alive(ctx, alive_after)  # also drops every cached pair term (r moved)
+    settle(program, ctx, alive.at[freed].set(False, mode="drop"))

@@ -133,6 +133,19 @@ def when(program, ctx, active, apply) -> None:
     program.set_alive(ctx, result[3])
 
 
+def settle(program, ctx, alive) -> None:
+    """After a block placed particles: keep ``r`` inside the domain (wrap, mirror, cut off),
+    count the wraps, free the ids of dead slots, and set the new alive mask ``(C,)``."""
+    fields = ctx.fields
+    r, alive_after, jumps = program._restrict(fields["r"], alive)
+    fields["r"] = r
+    if "periodic_jump" in fields:
+        fields["periodic_jump"] = fields["periodic_jump"] + jumps
+    assert alive_after is not None  # a scene whose particles come and go carries a mask
+    fields["id"] = jnp.where(alive_after, fields["id"], -1)
+    program.set_alive(ctx, alive_after)  # also drops every cached pair term (r moved)
+
+
 def per_particle_scalar(ctx, expr, where: str, what: str) -> jnp.ndarray:
     """A population block's per-particle value, ``(C,)`` in the scene's dtype; ``what``
     names it in the error when it is not a scalar per particle."""

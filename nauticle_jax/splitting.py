@@ -35,7 +35,7 @@ import math
 import jax.numpy as jnp
 
 from .errors import CaseError
-from .population import NEEDED, NEXT_ID, per_particle_scalar, when
+from .population import NEEDED, NEXT_ID, per_particle_scalar, settle, when
 
 
 def split(program, ctx, block) -> None:
@@ -126,11 +126,4 @@ def _split(program, ctx, block, values, cand) -> None:
         gone = jnp.zeros_like(cand)
     else:
         gone = split_now & ~keep_parent
-    fields["id"] = jnp.where(gone, -1, fields["id"])
-    r, alive_after, jumps = program._restrict(fields["r"], (alive | new) & ~gone)
-    fields["r"] = r
-    if "periodic_jump" in fields:
-        fields["periodic_jump"] = fields["periodic_jump"] + jumps
-    assert alive_after is not None  # a splitting scene carries an alive mask
-    fields["id"] = jnp.where(alive_after, fields["id"], -1)
-    program.set_alive(ctx, alive_after)  # also drops every cached pair term (r moved)
+    settle(program, ctx, (alive | new) & ~gone)
