@@ -111,13 +111,11 @@ def _merge(program, ctx, block, values, wants) -> None:
             me, partners[:, 0], partners[:, 1], wants, num_particles=n
         )
     r_ji, _, _ = pc.geometry()
-    r = fields["r"]
-    r2 = r[:, None] if r.ndim == 1 else r
+    r = fields["r"]  # (N, d): merging scenes are 2-D or 3-D (plan.py)
     offsets = jnp.take_along_axis(r_ji, col[:, :, None], axis=1)  # (N, count, d)
-    x = jnp.concatenate([r2[:, None, :], r2[:, None, :] + offsets], axis=1)
+    x = jnp.concatenate([r[:, None, :], r[:, None, :] + offsets], axis=1)
     members = jnp.concatenate([me[:, None], jnp.maximum(partners, 0)], axis=1)
-    v2 = velocity[:, None] if velocity.ndim == 1 else velocity
-    v = v2[members]
+    v = velocity[members]
     m = fields[block.mass_field][members]
     h = fields[block.radius_field][members]
     out: merging.PairMerge | merging.TripletMerge
@@ -148,12 +146,10 @@ def _merge(program, ctx, block, values, wants) -> None:
     for name in list(ctx.history):
         if ctx.history[name].shape[:1] == (n,):
             ctx.history[name] = write(ctx.history[name], [ctx.history[name][template]] * len(dest))
-    positions = [new_x[:, k] for k in range(len(dest))]
-    speeds = [new_v[:, k] for k in range(len(dest))]
-    if r.ndim == 1:
-        positions, speeds = [p[:, 0] for p in positions], [s[:, 0] for s in speeds]
-    fields["r"] = write(fields["r"], positions)
-    fields[block.velocity_field] = write(fields[block.velocity_field], speeds)
+    fields["r"] = write(fields["r"], [new_x[:, k] for k in range(len(dest))])
+    fields[block.velocity_field] = write(
+        fields[block.velocity_field], [new_v[:, k] for k in range(len(dest))]
+    )
     fields[block.mass_field] = write(fields[block.mass_field], [out.m] * len(dest))
     fields[block.radius_field] = write(fields[block.radius_field], [out.h] * len(dest))
     rank = jnp.cumsum(done.astype(i32), dtype=i32) - 1
