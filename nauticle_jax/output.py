@@ -73,12 +73,19 @@ def write_vtk(
     fields: dict[str, np.ndarray],
     binary: bool,
     alive: np.ndarray | None = None,
+    lines: tuple[np.ndarray, dict[str, np.ndarray]] | None = None,
 ) -> None:
-    """One frame as a legacy VTK file of vertices with point data (live particles only)."""
+    """One frame as a legacy VTK file of vertices with point data (live particles only).
+
+    ``lines`` adds line cells (bonded pairs): ``(L, 2)`` slot indices of living particles
+    and per-line cell data ``name -> (L,)`` (the vertices get 0 in those arrays).
+    """
     pts = np.asarray(positions, dtype=np.float64)
     if pts.ndim == 1:
         pts = pts[:, None]
+    compact = None
     if alive is not None:
+        compact = np.cumsum(alive) - 1  # slot -> index among the living particles
         pts = pts[alive]
     n, dim = pts.shape
     pts3 = np.zeros((n, 3))
@@ -89,7 +96,17 @@ def write_vtk(
         if alive is not None:
             v = v[alive]
         data[name] = pad_vtk(v, dim)
-    mesh = meshio.Mesh(pts3, [("vertex", np.arange(n, dtype=np.int64)[:, None])], point_data=data)
+    cells = [("vertex", np.arange(n, dtype=np.int64)[:, None])]
+    cell_data = None
+    if lines is not None:
+        pairs, line_data = lines
+        pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+        cells.append(("line", pairs if compact is None else compact[pairs]))
+        cell_data = {
+            name: [np.zeros(n), np.asarray(values, np.float64)]
+            for name, values in {"line_id": np.arange(len(pairs)), **line_data}.items()
+        }
+    mesh = meshio.Mesh(pts3, cells, point_data=data, cell_data=cell_data)
     # meshio prints "ASCII files are only meant for debugging" for every ASCII file; ASCII is
     # the original tool's default, so keep the console quiet. Legacy format 4.2 is read by
     # every ParaView since 5.0.

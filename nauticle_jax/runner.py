@@ -17,6 +17,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from operators.requirements import Bonds
+
 from . import population, xla
 from .errors import CapacityError, DivergenceError, ResumeError
 from .frames import FrameRunner, fixed_steps, output_times
@@ -158,12 +160,33 @@ class Runner:
                 vtk_fields,
                 binary=self.plan.output_format == "binary",
                 alive=alive,
+                lines=self._bond_lines(fields, alive),
             )
         if self.hdf5:
             assert self.store is not None  # opened by _open whenever hdf5 is on
             self.store.append_frame(
                 index, float(state.time), int(state.step), fields, variables, alive
             )
+
+    def _bond_lines(self, fields, alive):
+        """The scene's springs as VTK lines: the bonds whose two particles still live."""
+        provider = self.program.pair_providers.get(Bonds)
+        if provider is None:
+            return None
+        bonds = provider.bonds
+        first, second = bonds.first, bonds.second
+        keep = np.ones(len(first), bool)
+        if alive is not None:
+            keep &= alive[first] & alive[second]
+        if "id" in fields:  # a freed slot may hold a new particle (ids of the start = slots)
+            ids = np.asarray(fields["id"])
+            keep &= (ids[first] == first) & (ids[second] == second)
+        data = {
+            "initial_length": bonds.initial_length[keep],
+            "strength": bonds.strength[keep],
+            "damping": bonds.damping[keep],
+        }
+        return np.stack([first[keep], second[keep]], axis=1), data
 
     def _checkpoint(self, index: int, state: State) -> None:
         if not self.hdf5:

@@ -483,3 +483,36 @@ def test_a_bond_ends_with_its_particle_even_when_a_new_one_takes_the_slot(tmp_pa
     # only the bond (0, 2): length 2, rest length 1, k = 2 -> force 2 along +y on particle 0
     np.testing.assert_allclose(np.asarray(f["f"])[0], [0.0, 2.0], atol=1e-14)
     np.testing.assert_allclose(np.asarray(f["f"])[1], [0.0, 0.0], atol=1e-14)
+
+
+def test_vtk_frames_draw_the_living_bonds_as_lines(tmp_path):
+    """Each VTK frame holds the bonds as line cells with their data (features §6.1); a bond
+    whose particle left is no longer drawn, and the lines index the living particles."""
+    import meshio
+
+    scene = nj.load(CHAIN, overrides={"simulated_time": "T1/8", "print_interval": "T1/8"})
+    scene.run(tmp_path / "chain")
+    mesh = meshio.read(str(tmp_path / "chain" / "step_0001.vtk"))
+    lines = next(c.data for c in mesh.cells if c.type == "line")
+    np.testing.assert_array_equal(lines, np.stack([np.arange(7), np.arange(1, 8)], axis=1))
+    block = [c.type for c in mesh.cells].index("line")
+    np.testing.assert_array_equal(mesh.cell_data["strength"][block], np.ones(7))
+    np.testing.assert_array_equal(mesh.cell_data["initial_length"][block], np.ones(7))
+    np.testing.assert_array_equal(mesh.cell_data["line_id"][block], np.arange(7))
+
+    text = (
+        open(CHAIN)
+        .read()
+        .replace("  parameter_space:\n", "  sink:\n    condition: eq(id, 0)\n  parameter_space:\n")
+    )
+    (tmp_path / "spring_chain_points.txt").write_text(open("cases/spring_chain_points.txt").read())
+    (tmp_path / "spring_chain_bonds.txt").write_text(open("cases/spring_chain_bonds.txt").read())
+    path = tmp_path / "sunk.yaml"
+    path.write_text(text)
+    sunk = nj.load(path, overrides={"simulated_time": "T1/8", "print_interval": "T1/8"})
+    sunk.run(tmp_path / "sunk")
+    mesh = meshio.read(str(tmp_path / "sunk" / "step_0001.vtk"))
+    assert len(mesh.points) == 7  # particle 0 is gone
+    lines = next(c.data for c in mesh.cells if c.type == "line")
+    # bonds 1-2 ... 6-7 remain; living particles 1..7 are vertices 0..6
+    np.testing.assert_array_equal(lines, np.stack([np.arange(6), np.arange(1, 7)], axis=1))
