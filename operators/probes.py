@@ -55,6 +55,11 @@ def probe(ctx, call, args):
         )
     if radius.per_particle or radius.tshape != ():
         raise ArgumentProblem("the probe radius must be one scalar for the scene", arg=2)
+    if radius.static is not None and not float(radius.static.reshape(-1)[0]) > 0:
+        raise ArgumentProblem(
+            f"the probe radius must be positive, got {float(radius.static.reshape(-1)[0]):g}",
+            arg=2,
+        )
     kernel = select_kernel(src, kern, 3)
     q = jnp.asarray(point.data, dtype).reshape(dim)
     big_r = jnp.asarray(radius.data, dtype)

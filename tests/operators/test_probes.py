@@ -542,6 +542,8 @@ def small_scene(tmp_path_factory):
         ("probe(f, 0.1|0.2|0.3, 0.3, Wp52220)", "probe point must be one 2-D position"),
         ("probe(f, P1, 0.3|0.3, Wp52220)", "probe radius must be one scalar"),
         ("probe(f, P1, 0.3*elem(r,0,0), Wp52220)", "probe radius must be one scalar"),
+        ("probe(f, P1, -0.3, Wp52220)", "probe radius must be positive, got -0.3"),
+        ("probe(f, P1, 0, Wp52220)", "probe radius must be positive, got 0"),
         ("probe(1, P1, 0.3, Wp52220)", "probe interpolates a field: one value per particle"),
         ("probe(T, P1, 0.3, Wp52220)", "probe interpolates a field"),
         ("probe(f, P1, 0.3, Wp52230)", "kernel Wp52230 is 3-D but the scene is 2-D"),
