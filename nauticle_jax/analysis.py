@@ -73,10 +73,6 @@ class ExprInfo:
     pairs: tuple[PairNeed, ...]
     kernels: tuple[str, ...]  # the kernel arguments, as written
 
-    @property
-    def needs_pairs(self) -> bool:
-        return bool(self.pairs)
-
 
 def analyse(expr: Expression, registry: Registry) -> ExprInfo:
     """The :class:`ExprInfo` of ``expr`` (unknown functions are skipped: evaluation reports them)."""

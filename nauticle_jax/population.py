@@ -102,7 +102,6 @@ def when(program, ctx, active, apply) -> None:
     """
     pc = ctx.interactions
     snap = None if pc is None else pc.snapshot()
-    builtins = ctx.builtins
 
     def load(carry):
         fields, history, counters, alive = carry
@@ -129,8 +128,7 @@ def when(program, ctx, active, apply) -> None:
     start = save()
     result = jax.lax.cond(active, yes, lambda carry: carry, start)
     load(result)
-    ctx.builtins = builtins
-    program.set_alive(ctx, result[3])
+    program.set_alive(ctx, result[3])  # also recomputes the built-ins traced in the branch
 
 
 def settle(program, ctx, alive) -> None:
