@@ -60,7 +60,7 @@ def main() -> None:
     inter = scene.program.interactions
     spec, nl = inter.spec, state.neighbours
     r = scene.fields(state)["r"]
-    update = jax.jit(nb.update, static_argnums=0)
+    update = nj.jit(nb.update, static_argnums=0)  # the engine's compiler options, as in a frame
     stale = dataclasses.replace(nl, reference=nl.reference + spec.skin)  # forces a rebuild
     jax.block_until_ready(update(spec, stale, r))
     rebuild_s, _ = median_time(lambda: jax.block_until_ready(update(spec, stale, r)), args.repeats)

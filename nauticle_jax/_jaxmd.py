@@ -172,8 +172,11 @@ def dense_neighbours(
 ) -> tuple[jax.Array, jax.Array]:
     """Build a ``Dense`` jax-md neighbour list at fixed capacity (jittable).
 
-    Goes through jax-md's update path with ``dr_threshold = 0`` (always a full rebuild) on a
-    template list holding the capacities, so nothing is sized from the data here.
+    With a cell list, jax-md's ``cell_list`` bins the points and :func:`_cell_neighbours`
+    picks and compacts the candidates (the lists jax-md's ``neighbor_list`` gives, about twice
+    as fast); all-pairs candidates go through jax-md's update path with ``dr_threshold = 0``
+    (always a full rebuild) on a template list holding the capacities. Nothing is sized from
+    the data here.
 
     Args:
         points: ``(M, D)`` positions in jax-md's frame (``0 <= x < box`` on periodic axes),
@@ -193,6 +196,17 @@ def dense_neighbours(
         entries of a row first), ``overflow`` ``()`` bool, True when the neighbour columns or
         the cell list were too small.
     """
+    if cell_capacity is not None:
+        return _cell_neighbours(
+            points,
+            displacement=displacement,
+            box=box,
+            cutoff=cutoff,
+            capacity_multiplier=capacity_multiplier,
+            mask_function=mask_function,
+            cell_capacity=cell_capacity,
+            max_occupancy=max_occupancy,
+        )
     p = _partition
     box32 = np.asarray(box, np.float32)
     dense = p.NeighborListFormat.Dense
@@ -206,19 +220,66 @@ def dense_neighbours(
         custom_mask_function=mask_function,
         format=dense,
     )
-    cell_list_fn = None
-    if cell_capacity is not None:
-        cell_list_fn = p.cell_list(np.asarray(box, np.float32), cutoff, capacity_multiplier)
     template = p.NeighborList(
         idx=jnp.zeros((points.shape[0], max_occupancy), jnp.int32),  # unused by the rebuild
         reference_position=points,  # unused: dr_threshold = 0 always rebuilds
         error=p.PartitionError(code=jnp.zeros((), jnp.uint8)),
-        cell_list_capacity=cell_capacity,
+        cell_list_capacity=None,
         max_occupancy=max_occupancy,
         format=dense,
         cell_size=cutoff,
-        cell_list_fn=cell_list_fn,
+        cell_list_fn=None,
         update_fn=None,
     )
     nbrs = fns.update(points, template)
     return nbrs.idx, nbrs.did_buffer_overflow != 0
+
+
+def _cell_neighbours(
+    points,
+    *,
+    displacement: Callable,
+    box,
+    cutoff: float,
+    capacity_multiplier: float,
+    mask_function: Callable,
+    cell_capacity: int,
+    max_occupancy: int,
+) -> tuple[jax.Array, jax.Array]:
+    """:func:`dense_neighbours` on jax-md's cell list, with a cheaper candidate compaction.
+
+    The cell list (binning, capacity, overflow) is jax-md's ``cell_list``; the candidates are
+    the members of the ``3^D`` cells around each point's cell, taken exactly as jax-md's
+    ``cell_list_candidate_fn`` takes them, and kept when ``|displacement|^2 < cutoff^2``, the
+    custom mask and the self mask allow. jax-md then compacts with a scatter over the whole
+    ``(M, 3^D * cell capacity)`` candidate matrix (with every rejected entry written to one
+    column, which serialises the scatter) and slices to ``K``; here only the accepted entries
+    are scattered, straight into the ``(M, K)`` result (rejected and surplus entries are
+    dropped). Same lists in the same order, about twice as fast on the CPU (the Taylor-Green
+    rebuild at 10,000 particles: 44 -> 21 ms, benchmarks/neighbour_rebuild.py).
+    """
+    m, dim = points.shape
+    cl_fn = _partition.cell_list(np.asarray(box, np.float32), cutoff, capacity_multiplier)
+    cl = cl_fn.update(points, cell_capacity)
+    buf_shape = cl.id_buffer.shape[:dim]
+    ids = cl.id_buffer.reshape(-1, cell_capacity)  # flat cell -> member indices (sentinel M)
+    shifts = _partition._neighboring_cells_arr(dim)
+    per_side = jnp.asarray(buf_shape[::-1], jnp.int32)
+    cells = jnp.mod(cl.particle_cell_id[:, None, :] + shifts[None], per_side)
+    mult = np.cumprod((1,) + tuple(buf_shape[::-1][:-1])).astype(np.int32)
+    flat = jnp.sum(cells * jnp.asarray(mult), axis=2)  # (M, 3^D)
+    cand = ids[flat].reshape(m, -1)  # (M, C)
+    extended = jnp.concatenate([points, points[:1]])  # the sentinel row is never kept
+    dr = jax.vmap(jax.vmap(displacement, (None, 0)))(points, extended[cand])
+    d2 = jnp.sum(dr * dr, axis=-1)
+    rows = jnp.arange(m, dtype=jnp.int32)[:, None]
+    cand = jnp.where((d2 < cutoff * cutoff) & (cand != rows), cand, m)
+    cand = mask_function(cand)  # sentinel M where rejected
+    keep = cand < m
+    rank = jnp.cumsum(keep, axis=1, dtype=jnp.int32)  # 1-based column of each kept entry
+    k = max_occupancy
+    target = jnp.where(keep & (rank <= k), rows * k + rank - 1, m * k)
+    idx = jnp.full((m * k,), m, jnp.int32)
+    idx = idx.at[target.reshape(-1)].set(cand.reshape(-1), mode="drop").reshape(m, k)
+    overflow = cl.did_buffer_overflow | (jnp.max(rank[:, -1], initial=0) > k)
+    return idx, overflow

@@ -602,3 +602,63 @@ def test_jaxmd_adaptor_rejects_an_incompatible_partition_module():
     with pytest.raises(ImportError, match="CellList.particle_cell_id"):
         _jaxmd._check(old)
     _jaxmd._check(_jaxmd._partition)  # the installed jax-md passes
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_cell_compaction_gives_jaxmds_own_lists_in_its_order(dim):
+    """``_jaxmd.dense_neighbours`` with a cell list equals jax-md's ``neighbor_list`` exactly.
+
+    The candidate compaction is the adaptor's own (cheaper than jax-md's prune); on clustered
+    random points in a box periodic on axis 0 only, with a custom mask dropping every fifth
+    column and every seventh row, the (M, K) indices are jax-md's, entry by entry, and so is
+    the overflow flag when K is one short of the fullest row.
+    """
+    rng = np.random.default_rng(3)
+    box = np.array([1.0, 0.8, 0.7][:dim])
+    points = jnp.asarray(np.mod(rng.normal(0.5, 0.2, (600, dim)), 1.0) * box, jnp.float32)
+    cutoff = 0.12
+    m = points.shape[0]
+    per = np.zeros(dim, bool)
+    per[0] = True
+
+    def displacement(ra, rb, **unused):
+        dr = ra - rb
+        return jnp.where(per, dr - box * jnp.round(dr / box), dr)
+
+    parked = jnp.arange(m) % 5 == 0
+    empty_rows = jnp.arange(m) % 7 == 0
+
+    def mask(idx):
+        bad = jnp.concatenate([parked, jnp.ones((1,), bool)])[idx] | empty_rows[:, None]
+        return jnp.where(bad, idx.shape[0], idx).astype(jnp.int32)
+
+    part = _jaxmd._partition
+    fns = part.neighbor_list(
+        displacement,
+        np.asarray(box, np.float32),
+        r_cutoff=cutoff,
+        dr_threshold=0.0,
+        mask_self=True,
+        custom_mask_function=mask,
+        format=part.NeighborListFormat.Dense,
+    )
+    ref = fns.allocate(points)
+    assert ref.cell_list_capacity is not None  # the cell-list path
+    for k in (ref.max_occupancy, int(np.max(np.sum(np.asarray(ref.idx) < m, axis=1))) - 1):
+        idx, overflow = jax.jit(
+            lambda p, k=k: _jaxmd.dense_neighbours(
+                p,
+                displacement=displacement,
+                box=box,
+                cutoff=cutoff,
+                capacity_multiplier=1.25,
+                mask_function=mask,
+                cell_capacity=ref.cell_list_capacity,
+                max_occupancy=k,
+            )
+        )(points)
+        template = dataclasses.replace(ref, idx=ref.idx[:, :k], max_occupancy=k)
+        expected = fns.update(points, template)
+        np.testing.assert_array_equal(np.asarray(idx), np.asarray(expected.idx))
+        assert bool(overflow) == bool(expected.did_buffer_overflow)
+    assert bool(overflow)  # the second K is one short
