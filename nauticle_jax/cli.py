@@ -390,6 +390,10 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "command", None):
         parser.print_help()
         return EXIT_INPUT
+    if args.command != "functions":  # every other command compiles programs
+        from .compilation_cache import enable
+
+        enable()
     try:
         return args.func(args)
     except NauticleError as err:

@@ -259,7 +259,16 @@ class Interactions:
             nl = nb.allocate_sized(self.spec, r, state.alive, *sizes)
             if not bool(nl.did_overflow):
                 return state.replace(neighbours=nl)
+        elif self._is_initial(r, state.alive):  # the usual first state: allocated already
+            return state.replace(neighbours=self.initial_list())
         return state.replace(neighbours=nb.allocate(self.spec, r, state.alive))
+
+    def _is_initial(self, r, alive) -> bool:
+        """Whether ``r`` and ``alive`` are the scene's initial positions and mask (host)."""
+        same_r = r.shape == self._r0.shape and np.array_equal(np.asarray(r), self._r0)
+        if alive is None or self._alive0 is None:
+            return same_r and alive is None and self._alive0 is None
+        return same_r and np.array_equal(np.asarray(alive), self._alive0)
 
     def reallocate(self, state: State, fields) -> State:
         """A bigger list after an overflow, for redoing the frame from its start state.

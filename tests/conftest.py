@@ -3,10 +3,18 @@
 Float64 is switched on for the whole test session so that tests can run the same scene in
 float32 and float64 side by side (float32 arrays are requested explicitly by dtype).
 Rank promotion stays at JAX's default: jax-md relies on implicit broadcasting internally.
+The command line's compilation cache is a fresh directory per session.
 """
+
+import os
+import tempfile
 
 import jax
 
 import operators  # noqa: F401  (installs the standard SFL vocabulary for sfl.evaluate)
 
 jax.config.update("jax_enable_x64", True)
+
+# the command line's persistent compilation cache goes to a directory of this session, not
+# to the user's ~/.cache (a test that checks the cache itself sets its own)
+os.environ.setdefault("NAUTICLE_JAX_CACHE", tempfile.mkdtemp(prefix="nauticle-jax-cache-"))
