@@ -626,9 +626,14 @@ def pair_geometry(spec: NeighbourSpec, nl: NeighbourList, r):
           at the last build never appear). No radius test: candidates reach ``radius + skin``,
           operators test ``dist < h_ij`` themselves.
 
-        Masked-out slots hold ``r_ji = (2*radius, 0, ...)`` and ``dist = 2*radius``: finite,
-        nonzero and outside every interaction radius, so kernel expressions need no second
-        ``where`` to keep gradients finite. Differentiable in ``r``.
+        Masked-out slots hold ``dist = 2*radius``: nonzero and outside every interaction
+        radius, so kernel expressions need no second ``where`` to keep gradients finite. Their
+        ``r_ji`` is the (finite) offset of the filler point and means nothing: whatever uses
+        it must weigh it by a term that is zero there (a kernel value masked by ``dist``).
+        Not overwriting it saves a pass per operator: XLA recomputes ``r_ji`` inside every
+        fusion that uses it, and the overwrite made each of them read the (N, K) indices
+        (the validated Taylor-Green step was 5-7 % slower with it, benchmarks in
+        docs/benchmarks/). Differentiable in ``r``.
     """
     r = jnp.asarray(r)
     n = r.shape[0]
@@ -638,10 +643,7 @@ def pair_geometry(spec: NeighbourSpec, nl: NeighbourList, r):
     d2 = jnp.sum(r_ji * r_ji, axis=-1)
     positive = d2 > 0
     dist = jnp.where(positive, jnp.sqrt(jnp.where(positive, d2, 1.0)), 0.0)
-    far = 2.0 * spec.radius
-    far_vec = jnp.zeros((spec.domain.dim,), r.dtype).at[0].set(far)
-    r_ji = jnp.where(mask[..., None], r_ji, far_vec)
-    dist = jnp.where(mask, dist, jnp.asarray(far, r.dtype))
+    dist = jnp.where(mask, dist, jnp.asarray(2.0 * spec.radius, r.dtype))
     return r_ji, dist, mask
 
 

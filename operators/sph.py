@@ -51,7 +51,15 @@ class _Pairs:
         return self.m.j / self.rho.j
 
     def sum(self, contribution):
-        return finish(self.ctx, neighbour_sum(self.inside, contribution))
+        """sum_j of a per-pair term that carries a factor ``terms.W`` or ``terms.F``.
+
+        Those are zero outside the support (``inside``) and the operands are finite at
+        empty slots (:func:`operators.pairs.operand`), so the plain sum over the neighbour
+        axis equals the masked one (:func:`neighbour_sum`) without reading the mask: about
+        a fifth of the validated Taylor-Green step (docs/benchmarks/). A neighbour beyond
+        the support whose value is inf or NaN does reach the sum (as 0 * inf).
+        """
+        return finish(self.ctx, jnp.sum(contribution, axis=1))
 
 
 def _check(op, what, tshape, allowed):

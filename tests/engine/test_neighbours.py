@@ -539,9 +539,7 @@ def test_pair_geometry_masked_slots_are_safe():
     r_ji, dist, mask = (np.asarray(a) for a in pair_geometry_jit(spec, nl, jnp.asarray(r)))
     assert (~mask).any()
     np.testing.assert_array_equal(dist[~mask], 2 * spec.radius)
-    np.testing.assert_array_equal(
-        r_ji[~mask], np.broadcast_to([2 * spec.radius, 0.0], r_ji[~mask].shape)
-    )
+    assert np.all(np.isfinite(r_ji[~mask]))  # the filler's offset: finite, weighed by zero
     np.testing.assert_allclose(dist[mask], np.linalg.norm(r_ji[mask], axis=-1), rtol=1e-12)
 
     # the last particle sits exactly on the lower wall of (symmetric) axis 0: its own ghost is a
