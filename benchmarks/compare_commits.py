@@ -42,6 +42,8 @@ def throughput(tree: Path, name: str, args) -> list[dict]:
         str(args.repeats),
         "--name",
         name,
+        "--no-floor",
+        "--no-one-core",
     ]
     env = dict(os.environ, PYTHONPATH=str(tree))
     out = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True, check=True)

@@ -1,37 +1,59 @@
-"""Throughput of the Taylor-Green scenes (the printed A.2 file by default).
+"""Throughput of the validated Taylor-Green scene, against a hand-written floor and on 1 core.
 
-For L/dx = 50, 100, 200 in float32 and float64: compile time, particle-steps per second
-(median over repeated frames from the same state, no output written), microseconds per
-particle-step, mean neighbours per particle (within the kernel radius) and neighbour-list
-capacity. Prints a table and saves benchmarks/results/tgv_throughput.json.
+For each L/dx and precision: the engine's compile time (first frame minus a steady frame),
+microseconds per particle-step (median over repeated frames from the same state, no output
+written), mean neighbours per particle (within the kernel radius) and the neighbour-list
+capacity; in the same process the hand-written JAX step of the same scene
+(benchmarks/tgv_floor.py: the same equations, jax-md's own list) and the engine/floor ratio;
+and, in a child process pinned to one core, the engine again (the 2-core speed-up is
+1-core time / all-cores time). Prints a table and saves benchmarks/results/NAME.json, or the
+file ``--out`` names (the committed figures: docs/benchmarks/tgv_throughput.json).
 
-    python benchmarks/tgv_throughput.py [--scene cases/taylor_green_a2.yaml] [--n 50 100 200]
+    python benchmarks/tgv_throughput.py [--scene cases/taylor_green.yaml] [--n 50 100 200]
+        [--precision single double] [--no-floor] [--no-one-core]
+        [--out docs/benchmarks/tgv_throughput.json]
+
+``--scene cases/taylor_green_a2.yaml`` measures the printed appendix A.2 scene (no floor:
+the floor is the validated scene's).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-import jax
-import numpy as np
+PIN = "NAUTICLE_BENCH_PIN_CPU"  # set by one_core(): pin this process before JAX starts threads
+if os.environ.get(PIN):
+    os.sched_setaffinity(0, {int(os.environ[PIN])})
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import median_time, save
+from common import machine, median_time, save  # noqa: E402
 
-import nauticle_jax as nj
-from nauticle_jax import neighbours as nb
-from nauticle_jax.frames import FrameRunner
+import nauticle_jax as nj  # noqa: E402
+from nauticle_jax import neighbours as nb  # noqa: E402
+from nauticle_jax.frames import FrameRunner  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+VALIDATED = ROOT / "cases" / "taylor_green.yaml"
 
 
 def measure(scene_file: Path, n: int, precision: str, frame_time: float, repeats: int) -> dict:
+    """The engine's figures for one resolution and precision."""
+    t = time.perf_counter()
     scene = nj.load(
         scene_file, precision=precision, overrides={"dx": f"L/{n}", "print_interval": frame_time}
     )
+    load_s = time.perf_counter() - t
     runner = FrameRunner(scene.program)
     state = scene.state
 
@@ -55,6 +77,7 @@ def measure(scene_file: Path, n: int, precision: str, frame_time: float, repeats
         "precision": precision,
         "particles": particles,
         "steps_per_frame": steps,
+        "load_seconds": load_s,
         "compile_seconds": first_s - med,
         "frame_seconds_median": med,
         "frame_seconds": times,
@@ -67,28 +90,116 @@ def measure(scene_file: Path, n: int, precision: str, frame_time: float, repeats
     }
 
 
+def measure_floor(n: int, precision: str, frame_time: float, repeats: int) -> dict:
+    """The hand-written floor's figures (benchmarks/tgv_floor.py) for the same frame."""
+    import tgv_floor
+
+    dtype = jnp.float32 if precision == "single" else jnp.float64
+    state, _ = tgv_floor.initial_state(n, dtype)
+    frame = tgv_floor.make_frame(n, dtype, frame_time)
+    t = time.perf_counter()
+    out = jax.block_until_ready(frame(state))
+    first_s = time.perf_counter() - t
+    med, times = median_time(lambda: jax.block_until_ready(frame(state)), repeats)
+    if bool(out.nbrs.did_buffer_overflow):
+        raise RuntimeError("the floor's neighbour list overflowed")
+    steps = int(out.step - state.step)
+    return {
+        "floor_steps_per_frame": steps,
+        "floor_compile_seconds": first_s - med,
+        "floor_frame_seconds": times,
+        "floor_microseconds_per_particle_step": med / (n * n * steps) * 1e6,
+    }
+
+
+def one_core(args) -> dict:
+    """The engine's figures from a child process pinned to CPU 0, keyed by (L/dx, precision)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "one_core.json"
+        cmd = [
+            sys.executable,
+            __file__,
+            "--scene",
+            str(args.scene),
+            "--n",
+            *map(str, args.n),
+            "--precision",
+            *args.precision,
+            "--frame-time",
+            str(args.frame_time),
+            "--repeats",
+            str(args.repeats),
+            "--no-floor",
+            "--no-one-core",
+            "--out",
+            str(out),
+        ]
+        subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, PIN: "0"})
+        rows = json.loads(out.read_text())["results"]
+    return {(r["L/dx"], r["precision"]): r for r in rows}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scene", type=Path, default=ROOT / "cases" / "taylor_green_a2.yaml")
+    ap.add_argument("--scene", type=Path, default=VALIDATED)
     ap.add_argument("--n", type=int, nargs="+", default=[50, 100, 200])
     ap.add_argument("--precision", nargs="+", default=["single", "double"])
     ap.add_argument("--frame-time", type=float, default=0.01)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-floor", action="store_true", help="skip the hand-written floor")
+    ap.add_argument("--no-one-core", action="store_true", help="skip the 1-core child run")
     ap.add_argument("--name", default="tgv_throughput")
+    ap.add_argument("--out", type=Path, help="the results file (default benchmarks/results/)")
     args = ap.parse_args()
+    floor = not args.no_floor and args.scene.resolve() == VALIDATED
     rows = []
     for n in args.n:
         for p in args.precision:
-            rows.append(measure(args.scene, n, p, args.frame_time, args.repeats))
-            r = rows[-1]
-            print(
+            r = measure(args.scene, n, p, args.frame_time, args.repeats)
+            line = (
                 f"L/dx={n:4d} {p:>6}: {r['particles']:7d} particles, {r['steps_per_frame']} "
-                f"steps/frame, compile {r['compile_seconds']:.2f} s, "
-                f"{r['microseconds_per_particle_step']:.3f} us/particle-step, "
-                f"{r['mean_neighbours']:.1f} neighbours (K={r['neighbour_capacity']})",
+                f"steps/frame, load {r['load_seconds']:.1f} s, compile "
+                f"{r['compile_seconds']:.2f} s, {r['microseconds_per_particle_step']:.3f} "
+                f"us/particle-step, {r['mean_neighbours']:.1f} neighbours "
+                f"(K={r['neighbour_capacity']})"
+            )
+            if floor:
+                r.update(measure_floor(n, p, args.frame_time, args.repeats))
+                r["engine_over_floor"] = (
+                    r["microseconds_per_particle_step"] / r["floor_microseconds_per_particle_step"]
+                )
+                line += (
+                    f"; floor {r['floor_microseconds_per_particle_step']:.3f} "
+                    f"(engine/floor {r['engine_over_floor']:.2f})"
+                )
+            rows.append(r)
+            print(line, flush=True)
+    if not args.no_one_core and (os.cpu_count() or 1) > 1:
+        single = one_core(args)
+        for r in rows:
+            s = single[(r["L/dx"], r["precision"])]
+            r["one_core_microseconds_per_particle_step"] = s["microseconds_per_particle_step"]
+            r["speedup_all_cores"] = (
+                s["microseconds_per_particle_step"] / r["microseconds_per_particle_step"]
+            )
+            print(
+                f"L/dx={r['L/dx']:4d} {r['precision']:>6}: 1 core "
+                f"{s['microseconds_per_particle_step']:.3f} us/particle-step, "
+                f"{os.cpu_count()} cores x{r['speedup_all_cores']:.2f}",
                 flush=True,
             )
-    print(f"saved {save(args.name, {'scene': args.scene.name, 'results': rows})}")
+    payload = {
+        "command": "python benchmarks/tgv_throughput.py " + " ".join(sys.argv[1:]),
+        "scene": args.scene.name,
+        "results": rows,
+    }
+    if args.out is None:
+        path = save(args.name, payload)
+    else:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"machine": machine(), **payload}, indent=2) + "\n")
+        path = args.out
+    print(f"saved {path}")
 
 
 if __name__ == "__main__":
