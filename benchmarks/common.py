@@ -8,6 +8,7 @@ import os
 import platform
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -38,12 +39,18 @@ def median_time(fn, repeats: int = 5) -> tuple[float, list[float]]:
     return statistics.median(times), times
 
 
-def save(name: str, payload: dict) -> Path:
-    """Write ``benchmarks/results/<name>.json`` and return its path."""
-    RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / f"{name}.json"
-    payload = {"machine": machine(), **payload}
-    path.write_text(json.dumps(payload, indent=2))
+def save(name: str, payload: dict, out: Path | None = None) -> Path:
+    """Write ``benchmarks/results/<name>.json`` (or ``out``) and return its path.
+
+    The file holds the machine, the command that made it and ``payload``. Figures quoted in
+    the README or in docstrings are read from such files committed under docs/benchmarks/
+    (``--out docs/benchmarks/<name>.json``); benchmarks/results/ is not committed.
+    """
+    path = RESULTS / f"{name}.json" if out is None else Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    command = "python " + " ".join([os.path.relpath(sys.argv[0])] + sys.argv[1:])
+    payload = {"machine": machine(), "command": command, **payload}
+    path.write_text(json.dumps(payload, indent=2) + "\n")
     return path
 
 

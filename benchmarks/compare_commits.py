@@ -5,7 +5,7 @@ Checks out ``--base`` (default ``HEAD~1``) into a temporary git worktree and run
 the two ``--rounds`` times (base first in even rounds, head first in odd ones) so that
 machine noise and order effects fall on both alike. Prints the median
 microseconds per particle-step of each and their ratio (this tree / base; below 1 is faster),
-and saves benchmarks/results/compare_commits.json.
+and saves benchmarks/results/compare_commits.json (or ``--out``).
 
     python benchmarks/compare_commits.py --base 45437b1 [--n 100] [--rounds 3]
 """
@@ -58,6 +58,7 @@ def main() -> None:
     ap.add_argument("--precision", nargs="+", default=["single", "double"])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", type=Path, help="the results file (default benchmarks/results/)")
     args = ap.parse_args()
     base_rev, head_rev = short_rev(args.base), short_rev("HEAD")
     samples: dict[tuple, dict[str, list[float]]] = {}
@@ -91,7 +92,8 @@ def main() -> None:
             }
         )
         print(f"  L/dx={n:4d} {precision:>6}: base {b:.3f}  head {h:.3f}  ratio {h / b:.3f}")
-    print(f"saved {save('compare_commits', {'base': base_rev, 'head': head_rev, 'rows': rows})}")
+    payload = {"base": base_rev, "head": head_rev, "rows": rows}
+    print(f"saved {save('compare_commits', payload, args.out)}")
 
 
 if __name__ == "__main__":

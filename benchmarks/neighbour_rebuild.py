@@ -7,9 +7,9 @@ in float32 and float64: the median time of one forced rebuild through jax-md's
 through :func:`nauticle_jax._jaxmd.dense_neighbours` (jax-md's cell list, the adaptor's
 candidate compaction), both compiled with the engine's CPU options, interleaved in one run,
 and their ratio. The two lists are checked equal entry by entry. Prints a table and saves
-benchmarks/results/neighbour_rebuild.json.
+benchmarks/results/neighbour_rebuild.json (or ``--out``).
 
-    python benchmarks/neighbour_rebuild.py [--n 100 200] [--repeats 21]
+    python benchmarks/neighbour_rebuild.py [--n 100 200] [--repeats 21] [--out FILE]
 """
 
 from __future__ import annotations
@@ -109,6 +109,7 @@ def main() -> None:
     ap.add_argument("--precision", nargs="+", default=["single", "double"])
     ap.add_argument("--repeats", type=int, default=21)
     ap.add_argument("--name", default="neighbour_rebuild")
+    ap.add_argument("--out", type=Path, help="the results file (default benchmarks/results/)")
     args = ap.parse_args()
     rows = []
     for n in args.n:
@@ -122,7 +123,7 @@ def main() -> None:
                 f"identical {r['identical_lists']}",
                 flush=True,
             )
-    print(f"saved {save(args.name, {'results': rows})}")
+    print(f"saved {save(args.name, {'results': rows}, args.out)}")
 
 
 if __name__ == "__main__":

@@ -37,7 +37,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine, median_time, save  # noqa: E402
+from common import median_time, save  # noqa: E402
 
 import nauticle_jax as nj  # noqa: E402
 from nauticle_jax import neighbours as nb  # noqa: E402
@@ -188,17 +188,7 @@ def main() -> None:
                 f"{os.cpu_count()} cores x{r['speedup_all_cores']:.2f}",
                 flush=True,
             )
-    payload = {
-        "command": "python benchmarks/tgv_throughput.py " + " ".join(sys.argv[1:]),
-        "scene": args.scene.name,
-        "results": rows,
-    }
-    if args.out is None:
-        path = save(args.name, payload)
-    else:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"machine": machine(), **payload}, indent=2) + "\n")
-        path = args.out
+    path = save(args.name, {"scene": args.scene.name, "results": rows}, args.out)
     print(f"saved {path}")
 
 

@@ -166,15 +166,15 @@ def dense_neighbours(
     box,
     cutoff: float,
     capacity_multiplier: float,
-    mask_function: Callable,
+    mask_function: Callable | None,
     cell_capacity: int | None,
     max_occupancy: int,
 ) -> tuple[jax.Array, jax.Array]:
     """Build a ``Dense`` jax-md neighbour list at fixed capacity (jittable).
 
     With a cell list, jax-md's ``cell_list`` bins the points and :func:`_cell_neighbours`
-    picks and compacts the candidates (the lists jax-md's ``neighbor_list`` gives, about twice
-    as fast); all-pairs candidates go through jax-md's update path with ``dr_threshold = 0``
+    picks and compacts the candidates (the lists jax-md's ``neighbor_list`` gives, about 10 %
+    faster); all-pairs candidates go through jax-md's update path with ``dr_threshold = 0``
     (always a full rebuild) on a template list holding the capacities. Nothing is sized from
     the data here.
 
@@ -186,7 +186,7 @@ def dense_neighbours(
         cutoff: candidate distance; also the minimum cell size.
         capacity_multiplier: jax-md's cell-list head-room factor (used only when it re-sizes).
         mask_function: jax-md custom mask ``(M, C) candidate indices -> (M, C) int32``; the
-            sentinel "no neighbour" is ``M``.
+            sentinel "no neighbour" is ``M``. ``None``: every candidate within the cutoff.
         cell_capacity: cell-list capacity, or ``None`` for all-pairs candidates (only where
             :func:`uses_cell_list` is False).
         max_occupancy: ``K``, neighbour columns per point.
@@ -242,7 +242,7 @@ def _cell_neighbours(
     box,
     cutoff: float,
     capacity_multiplier: float,
-    mask_function: Callable,
+    mask_function: Callable | None,
     cell_capacity: int,
     max_occupancy: int,
 ) -> tuple[jax.Array, jax.Array]:
@@ -255,8 +255,10 @@ def _cell_neighbours(
     ``(M, 3^D * cell capacity)`` candidate matrix (with every rejected entry written to one
     column, which serialises the scatter) and slices to ``K``; here only the accepted entries
     are scattered, straight into the ``(M, K)`` result (rejected and surplus entries are
-    dropped). Same lists in the same order, about twice as fast on the CPU (the Taylor-Green
-    rebuild at 10,000 particles: 44 -> 21 ms, benchmarks/neighbour_rebuild.py).
+    dropped). Same lists in the same order, 1.10-1.14 times as fast on the CPU
+    (docs/benchmarks/neighbour_rebuild.json: the Taylor-Green rebuild at 10,000 particles
+    33 -> 29 ms). Most of a rebuild is the candidate distances and the running count
+    (``cumsum``), which both versions do.
     """
     m, dim = points.shape
     cl_fn = _partition.cell_list(np.asarray(box, np.float32), cutoff, capacity_multiplier)
@@ -274,7 +276,8 @@ def _cell_neighbours(
     d2 = jnp.sum(dr * dr, axis=-1)
     rows = jnp.arange(m, dtype=jnp.int32)[:, None]
     cand = jnp.where((d2 < cutoff * cutoff) & (cand != rows), cand, m)
-    cand = mask_function(cand)  # sentinel M where rejected
+    if mask_function is not None:
+        cand = mask_function(cand)  # sentinel M where rejected
     keep = cand < m
     rank = jnp.cumsum(keep, axis=1, dtype=jnp.int32)  # 1-based column of each kept entry
     k = max_occupancy

@@ -527,10 +527,16 @@ def _build_full(spec: NeighbourSpec, r, alive, n_slots: int, cell_capacity, k_ma
 
 
 def _rebuild(spec: NeighbourSpec, nl: NeighbourList, r, alive) -> NeighbourList:
-    """Rebuild ghosts and neighbours at fixed capacity (jittable)."""
+    """Rebuild ghosts and neighbours at fixed capacity (jittable).
+
+    ``alive=None`` means every particle is alive (known when tracing): with no ghost slots
+    either, nothing is parked and the candidates need no mask.
+    """
     lay = _layout(spec)
     n, k = nl.idx.shape
     g = nl.ghost_src.shape[0]
+    unmasked = alive is None and g == 0
+    alive = _alive_mask(alive, n)
     ghost_src, ghost_sign, ghost_offset, count = _build_ghosts(spec, r, alive, g)
     points, parked, empty_rows = _jaxmd_points(spec, r, alive, ghost_src, ghost_sign, ghost_offset)
     # always a full rebuild: the skin test is ours (it must also rebuild the ghosts)
@@ -540,7 +546,7 @@ def _rebuild(spec: NeighbourSpec, nl: NeighbourList, r, alive) -> NeighbourList:
         box=lay.box,
         cutoff=lay.cutoff,
         capacity_multiplier=spec.capacity_multiplier,
-        mask_function=_mask_function(parked, empty_rows),
+        mask_function=None if unmasked else _mask_function(parked, empty_rows),
         cell_capacity=nl.cell_capacity,
         max_occupancy=k,
     )
@@ -580,12 +586,13 @@ def update(spec: NeighbourSpec, nl: NeighbourList, r, alive=None) -> NeighbourLi
     n = nl.idx.shape[0]
     if r.shape != nl.reference.shape:
         raise ValueError(f"positions must have shape {nl.reference.shape}; got {r.shape}")
+    given = alive
     alive = _alive_mask(alive, n)
     dr = spec.domain.displacement(r, nl.reference)
     threshold = jnp.asarray((0.5 * spec.skin) ** 2, r.dtype)
     moved = jnp.any(alive & (jnp.sum(dr * dr, axis=1) > threshold))
     changed = jnp.any(alive != nl.alive)
-    return lax.cond(moved | changed, lambda: _rebuild(spec, nl, r, alive), lambda: nl)
+    return lax.cond(moved | changed, lambda: _rebuild(spec, nl, r, given), lambda: nl)
 
 
 def extended_positions(spec: NeighbourSpec, nl: NeighbourList, r) -> jax.Array:
@@ -715,7 +722,9 @@ def rebuild(spec: NeighbourSpec, nl: NeighbourList, r, alive=None) -> NeighbourL
     from exactly the list an uninterrupted run has there.
     """
     r = lax.stop_gradient(jnp.asarray(r, nl.reference.dtype))
-    return _rebuild(spec, nl, r, _alive_mask(alive, r.shape[0]))
+    if alive is not None:
+        alive = _alive_mask(alive, r.shape[0])
+    return _rebuild(spec, nl, r, alive)
 
 
 def allocate_sized(
