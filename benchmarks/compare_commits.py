@@ -1,13 +1,14 @@
 """Side-by-side throughput of two commits: is a change slower?
 
 Checks out ``--base`` (default ``HEAD~1``) into a temporary git worktree and runs
-``tgv_throughput.py`` on the validated Taylor-Green scene there and in this tree, alternating
-the two ``--rounds`` times (base first in even rounds, head first in odd ones) so that
-machine noise and order effects fall on both alike. Prints the median
+``tgv_throughput.py`` on the validated Taylor-Green scene (or ``--scene``) there and in this
+tree, alternating the two ``--rounds`` times (base first in even rounds, head first in odd
+ones) so that machine noise and order effects fall on both alike. Prints the median
 microseconds per particle-step of each and their ratio (this tree / base; below 1 is faster),
 and saves benchmarks/results/compare_commits.json (or ``--out``).
 
     python benchmarks/compare_commits.py --base 45437b1 [--n 100] [--rounds 3]
+        [--scene cases/taylor_green_a2.yaml] [--out docs/benchmarks/NAME.json]
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ def throughput(tree: Path, name: str, args) -> list[dict]:
         sys.executable,
         str(script),
         "--scene",
-        str(ROOT / "cases" / "taylor_green.yaml"),
+        str(args.scene),
         "--n",
         *map(str, args.n),
         "--precision",
@@ -54,6 +55,7 @@ def throughput(tree: Path, name: str, args) -> list[dict]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", default="HEAD~1")
+    ap.add_argument("--scene", type=Path, default=ROOT / "cases" / "taylor_green.yaml")
     ap.add_argument("--n", type=int, nargs="+", default=[100])
     ap.add_argument("--precision", nargs="+", default=["single", "double"])
     ap.add_argument("--rounds", type=int, default=3)
@@ -75,7 +77,7 @@ def main() -> None:
                     )
     rows = []
     print(
-        f"\nTaylor-Green (cases/taylor_green.yaml), median of {args.rounds} alternating runs, "
+        f"\nTaylor-Green ({args.scene.name}), median of {args.rounds} alternating runs, "
         f"us/particle-step: base {base_rev}, head {head_rev} + working tree"
     )
     for (n, precision), s in sorted(samples.items()):
@@ -92,7 +94,7 @@ def main() -> None:
             }
         )
         print(f"  L/dx={n:4d} {precision:>6}: base {b:.3f}  head {h:.3f}  ratio {h / b:.3f}")
-    payload = {"base": base_rev, "head": head_rev, "rows": rows}
+    payload = {"scene": args.scene.name, "base": base_rev, "head": head_rev, "rows": rows}
     print(f"saved {save('compare_commits', payload, args.out)}")
 
 

@@ -16,5 +16,9 @@ import operators  # noqa: F401  (installs the standard SFL vocabulary for sfl.ev
 jax.config.update("jax_enable_x64", True)
 
 # the command line's persistent compilation cache goes to a directory of this session, not
-# to the user's ~/.cache (a test that checks the cache itself sets its own)
+# to the user's ~/.cache (a test that checks the cache itself sets its own); it serves the
+# command lines started as subprocesses. This process compiles once now, which fixes its own
+# cache as none (JAX decides at the first compilation), so the in-process command-line tests
+# do not make every later compilation of the session write a cache entry.
 os.environ.setdefault("NAUTICLE_JAX_CACHE", tempfile.mkdtemp(prefix="nauticle-jax-cache-"))
+jax.jit(lambda x: x + 1)(1.0)
