@@ -14,9 +14,9 @@ Where (the setting a user changes, documented in the README):
 
 A cache directory the user gave JAX itself (``JAX_COMPILATION_CACHE_DIR`` or
 ``jax.config.update("jax_compilation_cache_dir", ...)``) is respected and left alone,
-together with JAX's thresholds for what is worth caching. The
-library does not switch the cache on by itself (importing it changes no global JAX
-setting); scripts call :func:`enable` to get what the command line has.
+together with JAX's thresholds for what is worth caching. The library does not switch the
+cache on by itself (importing it changes no global JAX setting); scripts call :func:`enable`
+to get what the command line has.
 """
 
 from __future__ import annotations

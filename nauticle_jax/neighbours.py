@@ -637,10 +637,11 @@ def pair_geometry(spec: NeighbourSpec, nl: NeighbourList, r):
         radius, so kernel expressions need no second ``where`` to keep gradients finite. Their
         ``r_ji`` is the (finite) offset of the filler point and means nothing: whatever uses
         it must weigh it by a term that is zero there (a kernel value masked by ``dist``).
-        Not overwriting it saves a pass per operator: XLA recomputes ``r_ji`` inside every
-        fusion that uses it, and the overwrite made each of them read the (N, K) indices
-        (the validated Taylor-Green step was 5-7 % slower with it, benchmarks in
-        docs/benchmarks/). Differentiable in ``r``.
+        Not overwriting it saves memory traffic: XLA recomputes ``r_ji`` inside every fusion
+        that uses it, and the overwrite made each of them read the (N, K) indices (with the
+        unmasked SPH sums of operators/sph.py the validated Taylor-Green step takes 0.81x
+        its time in float32 and 0.85x in float64, docs/benchmarks/compare_pair_sums.json).
+        Differentiable in ``r``.
     """
     r = jnp.asarray(r)
     n = r.shape[0]

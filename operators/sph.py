@@ -55,9 +55,11 @@ class _Pairs:
 
         Those are zero outside the support (``inside``) and the operands are finite at
         empty slots (:func:`operators.pairs.operand`), so the plain sum over the neighbour
-        axis equals the masked one (:func:`neighbour_sum`) without reading the mask: about
-        a fifth of the validated Taylor-Green step (docs/benchmarks/). A neighbour beyond
-        the support whose value is inf or NaN does reach the sum (as 0 * inf).
+        axis equals the masked one (:func:`neighbour_sum`) without reading the mask
+        (together with the unmasked ``r_ji`` of ``pair_geometry``: 0.81x the validated
+        Taylor-Green step in float32, 0.85x in float64, docs/benchmarks/
+        compare_pair_sums.json). A neighbour beyond the support whose value is inf or NaN
+        does reach the sum (as 0 * inf).
         """
         return finish(self.ctx, jnp.sum(contribution, axis=1))
 
