@@ -1,6 +1,7 @@
 """Where the time of a Taylor-Green step goes: neighbour rebuilds against the equations.
 
-For one resolution and precision (default: the printed A.2 scene, L/dx = 100, float32):
+For one resolution and precision (default: the validated scene cases/taylor_green.yaml,
+L/dx = 100, float32):
 the median cost of a step inside a compiled frame (as in tgv_throughput.py), the median
 cost of one forced neighbour-list rebuild (cell list + candidate search, jitted alone), the
 cost of the per-step "has anything moved more than skin/2" check, and how many rebuilds
@@ -8,7 +9,7 @@ one frame does (counted by stepping the same frame one jitted step at a time). T
 share is rebuilds x rebuild cost; the rest is the equations (pair geometry, kernels, the
 SPH sums, the integrators). Prints a table and saves benchmarks/results/tgv_profile.json.
 
-    python benchmarks/tgv_profile.py [--scene cases/taylor_green_a2.yaml] [--n 100]
+    python benchmarks/tgv_profile.py [--scene cases/taylor_green.yaml] [--n 100]
         [--precision single] [--frame-time 0.01]
 """
 
@@ -34,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scene", type=Path, default=ROOT / "cases" / "taylor_green_a2.yaml")
+    ap.add_argument("--scene", type=Path, default=ROOT / "cases" / "taylor_green.yaml")
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--precision", default="single", choices=["single", "double"])
     ap.add_argument("--frame-time", type=float, default=0.01)
