@@ -11,6 +11,7 @@ through the scan.
 
 from __future__ import annotations
 
+import functools
 from typing import Any, cast
 
 import jax
@@ -177,6 +178,13 @@ class Program:
             all_steps=None if state is None else state.step,
         )
 
+    @functools.cached_property
+    def _initial_values(self):
+        """:meth:`_init_all` as one jitted program: one compilation (or one read of the
+        persistent cache) instead of an eager dispatch of every operation of every initial
+        value, which cost most of a scene's loading."""
+        return jax.jit(self._init_all)
+
     def _init_all(self, params, key):
         """All initial field and variable values: ({field: (N, *t)}, {variable: t})."""
         plan, setup = self.plan, self.setup
@@ -252,7 +260,7 @@ class Program:
         """
         params = self.default_params() if params is None else params
         key = jax.random.key(self.plan.seed) if key is None else key
-        fields, variables = self._init_all(params, key)
+        fields, variables = self._initial_values(params, key)
         carried = {k: fields[k] for k in self.carried}
         history = {}
         for name in self.plan.history:
@@ -328,7 +336,7 @@ class Program:
         """Fields no equation writes (``r`` too if it never moves), computed from ``params``."""
         if not self.frozen_names:
             return {}
-        fields, _ = self._init_all(params, jax.random.key(self.plan.seed))
+        fields, _ = self._initial_values(params, jax.random.key(self.plan.seed))
         return {k: fields[k] for k in self.frozen_names}
 
     def all_fields(self, params, state: State, frozen=None) -> dict[str, jax.Array]:
