@@ -26,11 +26,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax_md import partition, space
 
+from nauticle_jax.interactions import DEFAULT_SKIN_FRACTION as SKIN_FRACTION
 from nauticle_jax.xla import compiler_options  # the engine's CPU options, like for like
+from operators.pairs import SELF_DISTANCE
 
 L, RHO0, C, NU = 1.0, 1000.0, 20.0, 0.005
-SKIN_FRACTION = 0.1  # nauticle_jax.interactions.DEFAULT_SKIN_FRACTION
-SELF_DISTANCE = 1e-6  # operators.pairs.SELF_DISTANCE
 
 
 class State(NamedTuple):
