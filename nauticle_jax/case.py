@@ -208,6 +208,16 @@ class GridDecl:
 
 
 @dataclass(frozen=True)
+class InvariantDecl:
+    """An ``invariant:`` block *(nauticle-jax)*: a condition that must hold after every frame
+    (at every living particle if it is per particle); a run stops where it first fails."""
+
+    name: str
+    condition: Text
+    at: Located
+
+
+@dataclass(frozen=True)
 class SinkDecl:
     """A ``sink:`` block: every step, particles where ``condition`` holds are removed."""
 
@@ -339,6 +349,7 @@ class Case:
     springs: SpringsDecl | None = None
     splitters: tuple[SplitterDecl, ...] = ()
     mergers: tuple[MergerDecl, ...] = ()
+    invariants: tuple[InvariantDecl, ...] = ()
 
     @property
     def folder(self) -> Path:
@@ -797,6 +808,27 @@ def _outputs(reader: _Reader, nodes, path) -> tuple[OutputDecl, ...]:
     return tuple(out)
 
 
+def _invariants(reader: _Reader, nodes, path) -> tuple[InvariantDecl, ...]:
+    out = []
+    for i, node in enumerate(nodes):
+        sub = f"{path}[{i}]" if len(nodes) > 1 else path
+        m = reader.mapping(node, sub, {"name": None, "condition": None})
+        cond = m.get("condition")
+        if cond is None:
+            raise reader.at(m, sub).error(
+                "an invariant needs a 'condition': what must stay true, e.g. gt(rho, 0)"
+            )
+        text = reader.sfl(cond, f"{sub}.condition")
+        name_node = m.get("name")
+        name = reader.scalar(name_node, f"{sub}.name") if name_node is not None else text.text
+        out.append(InvariantDecl(str(name), text, reader.at(m, sub)))
+    names = [v.name for v in out]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise reader.at(nodes[0], path).error(f"several invariants are named {dup}")
+    return tuple(out)
+
+
 def _sinks(reader: _Reader, nodes, path) -> tuple[SinkDecl, ...]:
     out = []
     for i, node in enumerate(nodes):
@@ -952,13 +984,14 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
         "emitter": None,
         "splitter": None,
         "merger": None,
+        "invariant": None,
     }
     sim_keys.update(NOT_SUPPORTED_SIMULATION)
     sim = reader.mapping(
         root.get("simulation"),
         "simulation",
         sim_keys,
-        repeatable={"output", "sink", "emitter", "splitter", "merger"},
+        repeatable={"output", "sink", "emitter", "splitter", "merger", "invariant"},
     )
     ic_node = sim.get("initial_condition")
     initial = (
@@ -1063,6 +1096,7 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
         )
     outputs = _outputs(reader, sim.get_all("output"), "simulation.output")
     sinks = _sinks(reader, sim.get_all("sink"), "simulation.sink")
+    invariants = _invariants(reader, sim.get_all("invariant"), "simulation.invariant")
     emitters = _emitters(
         reader, sim.get_all("emitter"), "simulation.emitter", {f.name for f in fields}
     )
@@ -1094,6 +1128,7 @@ def case_from_tree(tree: YNode, text: str, file: Path | None, reserved: set[str]
         springs=springs,
         splitters=splitters,
         mergers=mergers,
+        invariants=invariants,
     )
 
 

@@ -70,7 +70,7 @@ class GradientError(NauticleError):
 
 
 class DivergenceError(NauticleError):
-    """A carried value became NaN or infinite."""
+    """A carried value became NaN or infinite, or a scene's ``invariant`` failed."""
 
     exit_code = 3
 
@@ -82,23 +82,24 @@ class DivergenceError(NauticleError):
         particle: int | None,
         detail: str = "",
         saved: str | None = None,
+        invariant: bool = False,
     ):
         self.step, self.time, self.field, self.particle = step, time, field, particle
-        self.detail, self.saved = detail, saved
+        self.detail, self.saved, self.invariant = detail, saved, invariant
         super().__init__(self.render())
 
     def render(self) -> str:
-        where = f"'{self.field}'"
-        if self.particle is not None:
-            where += f" at particle {self.particle}"
+        at = f" at particle {self.particle}" if self.particle is not None else ""
+        if self.invariant:
+            what = f"invariant '{self.field}' failed{at}"
+        else:
+            what = f"'{self.field}'{at} became NaN or infinite"
         when = []
         if self.step is not None:
             when.append(f"step {self.step}")
         if self.time is not None:
             when.append(f"t = {self.time:.6g}")
-        text = f"Divergence: {where} became NaN or infinite" + (
-            f" ({', '.join(when)})" if when else ""
-        )
+        text = f"Divergence: {what}" + (f" ({', '.join(when)})" if when else "")
         if self.detail:
             text += f"\n  {self.detail}"
         if self.saved:

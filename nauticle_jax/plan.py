@@ -291,6 +291,15 @@ class OutputPlan:
 
 
 @dataclass(frozen=True)
+class InvariantPlan:
+    """One ``invariant:`` block: a condition checked after every frame (see runner)."""
+
+    name: str
+    condition: Expression
+    where: str
+
+
+@dataclass(frozen=True)
 class Plan:
     """Static configuration of a compiled scene (hashable; nothing here is traced)."""
 
@@ -330,6 +339,7 @@ class Plan:
     periodic_jump: bool = False  # some expression reads the wrap counter periodic_jump
     notes: tuple[str, ...] = ()
     pair_needs: tuple[PairNeed, ...] = ()  # every pair-summing call of the loop's expressions
+    invariants: tuple[InvariantPlan, ...] = ()
 
     @property
     def population(self) -> bool:
@@ -761,6 +771,10 @@ def make_plan(
             random |= info.random
             # probes and other stateless pairs work in outputs; the cell list does not
             pair_needs.extend(p for p in info.pairs if not p.cell_list)
+    for inv in case.invariants:
+        info = analyse_expression(inv.condition.expr, registry)
+        read |= info.reads
+        pair_needs.extend(p for p in info.pairs if not p.cell_list)
     run_text = case.parameters["run_simulation"]
     read |= _names(run_text.expr)
 
@@ -798,6 +812,7 @@ def make_plan(
     all_exprs += [f.value.expr for f in case.fields] + [v.value.expr for v in variables]
     all_exprs += [c.value.expr for c in constants]
     all_exprs += [t.expr for o in case.outputs for t in (o.data, o.time, o.condition)]
+    all_exprs += [inv.condition.expr for inv in case.invariants]
     all_exprs += [sk.condition.expr for sk in case.sinks]
     all_exprs += [em.condition.expr for em in case.emitters]
     all_exprs += [t.expr for em in case.emitters for _, t in em.initializer]
@@ -1025,6 +1040,10 @@ def make_plan(
         periodic_jump="periodic_jump" in read,
         notes=tuple(notes),
         pair_needs=tuple(pair_needs),
+        invariants=tuple(
+            InvariantPlan(inv.name, inv.condition.expr, inv.condition.at.describe())
+            for inv in case.invariants
+        ),
     )
     setup = Setup(
         positions=positions,

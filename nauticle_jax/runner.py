@@ -308,8 +308,10 @@ class Runner:
             )
         return cache[key]
 
-    def diagnose(self, start: State, t_start: float, t_end: float) -> tuple | None:
-        """Replay a frame step by step to find the first non-finite value."""
+    def diagnose(self, start: State, t_start: float, t_end: float, check=first_bad) -> tuple | None:
+        """Replay a frame step by step to find the first step where ``check(state)`` (by
+        default: the first non-finite value) finds something: (step, time, name, particle,
+        detail), or None."""
         prog = self.program
         step = xla.jit(lambda p, s, dt, wc: prog.step(p, s, dt, wc))
         state = start
@@ -342,7 +344,7 @@ class Runner:
             )
             t = t_end if last else t + dt
             k += 1
-            bad = first_bad(state)
+            bad = check(state)
             if bad is not None:
                 return int(state.step), float(state.time), bad[0], bad[1], ""
             if last:
@@ -388,6 +390,8 @@ class Runner:
                     res = runner.run_frame(self.params, state, t, t_end)
                 if not res.finite:
                     self._diverged(state, t, t_end, res)
+                if plan.invariants and self._broken(res.state) is not None:
+                    self._invariant_failed(state, t, t_end, res)
                 before = unconverged_counts(state)
                 unconverged = {
                     k: v - before[k]
@@ -450,6 +454,40 @@ class Runner:
         self.scene = self.scene.with_capacity(capacity)
         self.program, self.plan = self.scene.program, self.scene.plan
         return self.program.adopt(state, self.params)
+
+    def _broken(self, state: State) -> tuple[str, int | None] | None:
+        """The first ``invariant`` that is false on ``state``: (name, first living particle
+        where it is false, or None for a global one), or None if all hold."""
+        alive = None if state.alive is None else np.asarray(state.alive)
+        for inv in self.plan.invariants:
+            value = np.asarray(
+                self.scene.evaluate_global(inv.condition, state, self.params, where=inv.where)
+            )
+            if value.ndim == 0:
+                if not value:
+                    return inv.name, None
+                continue
+            bad = value.reshape(value.shape[0], -1)[:, 0] == 0  # 0 is false; NaN fails too
+            bad |= ~np.isfinite(value.reshape(value.shape[0], -1)[:, 0])
+            if alive is not None:
+                bad &= alive
+            if bad.any():
+                return inv.name, int(np.argmax(bad))
+        return None
+
+    def _invariant_failed(self, start: State, t_start: float, t_end: float, res) -> None:
+        """Stop the run where an invariant first failed (replaying the frame step by step)."""
+        saved = str(self.out_dir / H5_NAME) if self.hdf5 and self.out_dir else None
+        texts = {inv.name: inv for inv in self.plan.invariants}
+        found = self.diagnose(start, t_start, t_end, check=self._broken)
+        if found is None:  # the replay did not reproduce it: report the frame's end
+            name, particle = self._broken(res.state) or ("?", None)
+            step, time = int(res.state.step), float(res.state.time)
+        else:
+            step, time, name, particle, _ = found
+        inv = texts.get(name)
+        detail = f"{inv.condition.text} is false ({inv.where})" if inv is not None else ""
+        raise DivergenceError(step, time, name, particle, detail, saved=saved, invariant=True)
 
     def _diverged(self, start: State, t_start: float, t_end: float, res) -> None:
         found = self.diagnose(start, t_start, t_end)

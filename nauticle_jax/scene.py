@@ -186,6 +186,8 @@ class Scene:
         self.state: State = state.replace(time=jnp.asarray(t0, self.program.dtype))
         if self.plan.run_condition is not None:
             self._check_run_condition()
+        for inv in self.plan.invariants:
+            self._check_invariant(inv)
 
     def _check_run_condition(self) -> None:
         """``run_simulation`` read during the run: its symbols and shape, checked abstractly."""
@@ -201,6 +203,22 @@ class Scene:
                 f"run_simulation must be one value (true or false), but this gives {what}",
                 hint="reduce it over the particles with fmin, fmax, fsum or fmean",
             )
+
+    def _check_invariant(self, inv) -> None:
+        """An ``invariant`` condition: one value, or one scalar per particle (abstractly)."""
+        shape = jax.eval_shape(
+            lambda s: self.evaluate_global(inv.condition, s, where=inv.where), self.state
+        ).shape
+        r = self.state.fields.get("r")
+        slots = r.shape[0] if r is not None else None
+        if shape == () or (slots is not None and shape in ((slots,), (slots, 1))):
+            return
+        decl = next(d for d in self.case.invariants if d.name == inv.name)
+        raise decl.condition.at.error(
+            f"an invariant is true or false, for the scene or per particle; this gives a value "
+            f"of shape {shape}",
+            hint="compare with lt, gt, lte, gte, eq or reduce with fmin, fmax, fsum",
+        )
 
     def with_capacity(self, capacity: int) -> Scene:
         """The same scene with ``capacity`` particle slots (compiled anew)."""
