@@ -109,6 +109,10 @@ class _Progress:
 def cmd_run(args) -> int:
     scene = _load(args)
     scene.check()  # shape and symbol errors before any file is written
+    from . import stability
+
+    for text in stability.advice(scene, stability.estimate(scene)):
+        print(f"warning: {text} (see nauticle plan)", file=sys.stderr)
     out = Path(args.output) if args.output else Path.cwd() / f"{Path(args.scene).stem}_output"
     out.mkdir(parents=True, exist_ok=True)
     progress = _Progress(scene.plan.simulated_time, out / "run.log", args.quiet)
@@ -149,10 +153,11 @@ def cmd_check(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from .describe import describe_plan
+    from .describe import describe_plan, describe_stability
 
     scene = _load(args)
     print(describe_plan(scene))
+    print(describe_stability(scene, with_step=args.stability))
     return 0
 
 
@@ -375,8 +380,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", help="validate a scene without running it")
     _scene_args(p)
     p.set_defaults(func=cmd_check)
-    p = sub.add_parser("plan", help="print what the scene needs (fields, neighbours, dt, outputs)")
+    p = sub.add_parser(
+        "plan", help="print what the scene needs (fields, neighbours, dt, outputs, stable dt)"
+    )
     _scene_args(p)
+    p.add_argument(
+        "--stability",
+        action="store_true",
+        help="also run the first steps: the force limit and the growth of a perturbation "
+        "(compiles the step)",
+    )
     p.set_defaults(func=cmd_plan)
     p = sub.add_parser("functions", help="list the SFL vocabulary")
     p.set_defaults(func=cmd_functions)

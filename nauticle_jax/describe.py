@@ -130,8 +130,33 @@ def describe_plan(scene) -> str:
             cond = f"   [if {e.condition}]" if e.condition is not None else ""
             tag = "   [neighbours]" if e.needs_neighbours else ""
             lines.append(f"{indent}{i:2d}. {e.name}: {e.lhs} = {e.rhs}{cond}{tag}")
+    for inv in plan.invariants:
+        lines.append(f"  invariant '{inv.name}': {inv.condition} (checked after every frame)")
     for note in plan.notes:
         lines.append(f"  note: {note}")
+    return "\n".join(lines)
+
+
+def describe_stability(scene, with_step: bool = False) -> str:
+    """The stable time-step estimates of :mod:`nauticle_jax.stability` with warnings."""
+    from . import stability
+
+    limits = stability.estimate(scene, with_step=with_step)
+    if with_step:
+        limits.append(stability.growth(scene))
+    plan = scene.plan
+    if plan.dt is not None:
+        lines = [f"  time step: fixed dt = {plan.dt:.6g}"]
+    else:
+        dt0 = float(scene.state.variables["dt"])
+        lines = [f"  time step: set by the scene's equations (first dt = {dt0:.6g})"]
+    if not limits:
+        lines.append("  stability: no estimate applies (try --stability for the growth test)")
+    for lim in limits:
+        bound = f" dt <= {lim.dt_max:.4g}:" if lim.kind != "growth" else ""
+        lines.append(f"  stability, {lim.kind}:{bound} {lim.detail} [{lim.where}]")
+    for text in stability.advice(scene, limits):
+        lines.append(f"  WARNING: {text}")
     return "\n".join(lines)
 
 
