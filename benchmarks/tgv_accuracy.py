@@ -104,7 +104,13 @@ def main() -> None:
     ap.add_argument("--every", type=float, default=0.1)
     ap.add_argument("--precision", default="double")
     ap.add_argument("--name", default="tgv_accuracy")
+    ap.add_argument("--fast", action="store_true", help="L/dx = 20 and 30 to t = 0.2 (for CI)")
+    ap.add_argument(
+        "--out", type=Path, help="folder for NAME.json and NAME.png (default benchmarks/results)"
+    )
     args = ap.parse_args()
+    if args.fast:
+        args.n, args.t_end, args.every = [20, 30], 0.2, 0.1
     runs = [run(args.scene, n, args.t_end, args.precision, args.every) for n in args.n]
     print(
         f"\n{'L/dx':>5} {'t':>5} {'E/E0':>8} {'exact':>8} {'|dE|':>8} {'Linf':>8} {'L1':>8} "
@@ -118,11 +124,40 @@ def main() -> None:
                     f"{row['E/E0 exact']:>8.5f} {abs(row['E/E0'] - row['E/E0 exact']):>8.5f} "
                     f"{row['Linf']:>8.4f} {row['L1']:>8.4f} {row['wall_s']:>8.1f}"
                 )
-    print(f"saved {save(args.name, {'runs': runs})}")
-    plot(runs, args.name)
+    out = None if args.out is None else args.out / f"{args.name}.json"
+    payload = {"runs": runs, "summary": summary(runs, args.name)}
+    print(f"saved {save(args.name, payload, out)}")
+    plot(runs, args.name, args.out)
 
 
-def plot(runs, name):
+def summary(runs, name) -> dict:
+    """The ``nauticle report`` summary: |E/E0 - exact| at the last frame, per resolution."""
+    rows = []
+    for r in runs:
+        last = r["frames"][-1]
+        rows.append(
+            {
+                "series": f"{r['precision']} precision",
+                "label": f"L/dx = {r['L/dx']}",
+                "particles": r["particles"],
+                "steps": r["steps"],
+                "wall_s": r["seconds"],
+                "error": abs(last["E/E0"] - last["E/E0 exact"]),
+                "checks": {
+                    f"L1 velocity error at t = {last['t']:g}": f"{100 * last['L1']:.2f} %",
+                },
+            }
+        )
+    return {
+        "title": "Taylor-Green vortex (dissertation section 3.3.2)",
+        "reference": "exact decay E/E0 = exp(-16 pi^2 nu t), nu = 0.005",
+        "metric": "|E/E0 - exact| at the last frame",
+        "rows": rows,
+        "figure": f"{name}.png",
+    }
+
+
+def plot(runs, name, folder=None):
     """E/E0 against t for every resolution and the exact decay (the dissertation's fig. 3.8)."""
     import matplotlib
 
@@ -142,7 +177,8 @@ def plot(runs, name):
     ax.set_ylabel("E/E0")
     ax.legend()
     fig.tight_layout()
-    path = RESULTS / f"{name}.png"
+    path = (RESULTS if folder is None else Path(folder)) / f"{name}.png"
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     print(f"saved {path}")
 

@@ -161,6 +161,20 @@ def cmd_plan(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from . import report
+
+    out = Path(args.out)
+    runs = None
+    if args.run:
+        runs = report.run_scripts(out, args.fast)
+    elif not out.is_dir():
+        raise SystemExit(f"error: {out} does not exist (give --run to make the results first)")
+    path = report.render(out, runs)
+    print(f"report: {path}")
+    return 0 if runs is None or all(r["returncode"] == 0 for r in runs) else 1
+
+
 def cmd_functions(args) -> int:
     from operators import default_registry
 
@@ -393,6 +407,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_plan)
     p = sub.add_parser("functions", help="list the SFL vocabulary")
     p.set_defaults(func=cmd_functions)
+    p = sub.add_parser(
+        "report",
+        help="the validation report (error against run time) from the validation results",
+    )
+    p.add_argument(
+        "--out",
+        default="docs/validation",
+        help="results folder and report.md (default: %(default)s)",
+    )
+    p.add_argument(
+        "--run", action="store_true", help="run the validation scripts first (source checkout)"
+    )
+    p.add_argument("--fast", action="store_true", help="with --run: the short ladder (for CI)")
+    p.set_defaults(func=cmd_report)
     return parser
 
 

@@ -76,7 +76,7 @@ def _sums_pairs(scene, node: Node) -> bool:
     """Does the expression call an operator that sums over pairs of particles?"""
     for call in _calls(node):
         spec = scene.registry.function(call.func)
-        if spec is not None and getattr(spec, "requires", ()):
+        if spec is not None and spec.requires:
             return True
     return False
 

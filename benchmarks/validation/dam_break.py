@@ -151,6 +151,54 @@ def martin_moyce(nH: int) -> tuple[dict, dict]:
     return metrics, {"T": T, "Z": Z}
 
 
+def summary(lob: list[tuple[dict, dict]], mm: list[tuple[dict, dict]]) -> dict:
+    """The ``nauticle report`` summary: one row per run with its acceptance checks."""
+    rows = []
+    for m, _ in lob:
+        levels = [m[f"level_H{k}_rms"] for k in (1, 2, 3, 4)]
+        rise, plateau = m["sensor1_rise"], m["sensor1_mean_3_5"]
+        rows.append(
+            {
+                "series": "Lobovsky: RMS of h/H at H1-H4",
+                "label": f"H/dx = {m['nH']}",
+                "particles": m["particles"],
+                "steps": m["steps"],
+                "wall_s": m["run_s"],
+                "error": float(np.sqrt(np.mean(np.square(levels)))),
+                "checks": {
+                    "sensor-1 rise t* (2.44 +- 0.15)": f"{rise:.2f} "
+                    + ("ok" if abs(rise - 2.44) <= 0.15 else "no"),
+                    "p1 mean, t* in [3, 5] (0.6-0.8)": f"{plateau:.2f} "
+                    + ("ok" if 0.6 <= plateau <= 0.8 else "no"),
+                },
+            }
+        )
+    for m, _ in mm:
+        rows.append(
+            {
+                "series": "square column: front vs Martin & Moyce",
+                "label": f"H/dx = {m['nH']}",
+                "particles": m["particles"],
+                "steps": m["steps"],
+                "wall_s": m["run_s"],
+                "error": m["front_rms_rel"],
+                "checks": {
+                    "front RMS <= 10 %": f"{100 * m['front_rms_rel']:.1f} % "
+                    + ("ok" if m["front_rms_rel"] <= 0.10 else "no")
+                },
+            }
+        )
+    return {
+        "title": "Dam break (Lobovsky et al. 2014; Martin & Moyce 1952)",
+        "reference": "experiment: sensor pressures and water levels of Lobovsky et al. 2014 "
+        "(event 5, H = 0.3 m), the surge front of Martin & Moyce 1952 (square column)",
+        "metric": "Lobovsky runs: RMS of h/H over the gauges H1-H4; square column: RMS "
+        "relative deviation of the front Z(T) from the table, T <= 3.32",
+        "rows": rows,
+        "figure": "dam_break.png",
+    }
+
+
 def plot(lob: list[tuple[dict, dict]], mm: list[tuple[dict, dict]], path: Path) -> None:
     """Sensor 1 and 4 against the experiment, the fronts against Martin & Moyce."""
     import matplotlib
@@ -189,8 +237,11 @@ def plot(lob: list[tuple[dict, dict]], mm: list[tuple[dict, dict]], path: Path) 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nH", type=int, nargs="+", default=[20, 40])
+    ap.add_argument("--fast", action="store_true", help="H/dx = 10 and 14 only (for CI)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args()
+    if args.fast:
+        args.nH = [10, 14]
     lob = [lobovsky(n) for n in args.nH]
     mm = [martin_moyce(n) for n in args.nH]
     rows = [m for m, _ in lob] + [m for m, _ in mm]
@@ -220,7 +271,7 @@ def main() -> None:
     command = "python " + " ".join(
         [str(Path(sys.argv[0]).resolve().relative_to(ROOT))] + sys.argv[1:]
     )
-    payload = {"command": command, "machine": machine(), "runs": rows}
+    payload = {"command": command, "machine": machine(), "runs": rows, "summary": summary(lob, mm)}
     (args.out / "dam_break.json").write_text(json.dumps(payload, indent=2) + "\n")
     keys = sorted({k for r in rows for k in r if not isinstance(r[k], (list, dict))})
     with open(args.out / "dam_break.csv", "w", newline="") as fh:

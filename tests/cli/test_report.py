@@ -1,0 +1,53 @@
+"""``nauticle report``: the Markdown report and its work-precision plots from result files.
+
+The report is made from the summaries in a folder; this test writes two summaries by hand (so
+every number in the report is known), renders them through the command line and reads the
+table back. Running the validation scripts themselves (``--run --fast``) is a step of CI
+(``.ci/run``), not a test: each script is a run of minutes.
+"""
+
+import json
+
+from nauticle_jax import report
+from nauticle_jax.cli import main
+
+SUMMARY = {
+    "title": "A convergence study",
+    "reference": "an exact solution",
+    "metric": "L1 error",
+    "rows": [
+        {"series": "float64", "label": "n = 10", "particles": 100, "steps": 50, "wall_s": 2.0,
+         "error": 0.04, "checks": {"order 2": "ok"}},
+        {"series": "float64", "label": "n = 20", "particles": 400, "steps": 100, "wall_s": 8.0,
+         "error": 0.01, "checks": {"order 2": "ok"}},
+    ],
+}  # fmt: skip
+
+
+def test_report_tables_every_summary_and_plots_error_against_time(tmp_path, capsys):
+    (tmp_path / "study.json").write_text(
+        json.dumps({"command": "python make.py --n 10 20", "summary": SUMMARY})
+    )
+    (tmp_path / "other.json").write_text(json.dumps({"no": "summary"}))  # ignored
+    assert main(["report", "--out", str(tmp_path)]) == 0
+    text = (tmp_path / "report.md").read_text()
+    assert "## A convergence study" in text and "Reference: an exact solution" in text
+    assert "| float64: n = 20 | 400 | 100 | 8 | 5e+03 | 0.01 | ok |" in text
+    assert "`python make.py --n 10 20`" in text
+    assert (tmp_path / "report_study.png").stat().st_size > 1000
+    assert "other" not in text
+    assert str(tmp_path / "report.md") in capsys.readouterr().out
+
+
+def test_report_of_a_missing_folder_is_a_clear_error(tmp_path):
+    try:
+        main(["report", "--out", str(tmp_path / "nothing")])
+    except SystemExit as exc:
+        assert "does not exist" in str(exc) and "--run" in str(exc)
+    else:
+        raise AssertionError("expected an error")
+
+
+def test_the_validation_scripts_are_found_in_the_checkout():
+    names = [p.name for p in report.scripts()]
+    assert names[0] == "tgv_accuracy.py" and "dam_break.py" in names
