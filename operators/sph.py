@@ -5,9 +5,10 @@ Notation: ``r_ji = x_j - x_i``, ``d = |r_ji|``, ``W' = dW/dr`` (negative), ``F =
 (``sph_S`` adds the particle itself). Every operator is a masked sum of per-pair terms built
 with :mod:`operators.pairs`.
 
-Signatures: ``op(A, m, rho, kernel, h)``; ``sph_L1``, ``sph_T`` and ``sph_A1`` take a leading
-``B``. Differences from the original: ``sph_T`` honours its reference distance ``B``
-(hard-coded to 1.0 in the original since 2021, where it made the shifting term vanish).
+Signatures: ``op(A, m, rho, kernel, h)``; ``sph_L1``, ``sph_T``, ``sph_A1`` and ``sph_A2`` take a
+leading ``B``. Differences from the original: ``sph_T`` honours its reference distance ``B``
+(hard-coded to 1.0 in the original since 2021, where it made the shifting term vanish);
+``sph_A2`` (a momentum-conserving variant of the original's ``sph_A1``) is new.
 """
 
 from __future__ import annotations
@@ -260,6 +261,43 @@ def sph_avisc1(ctx, call, args):
     return _avisc(p, a_right - a_left)
 
 
+def _minmod(b, slope):
+    """minmod(b, slope): the one of smaller magnitude where both have the same sign, else 0."""
+    return jnp.where(b * slope > 0, jnp.sign(b) * jnp.minimum(jnp.abs(b), jnp.abs(slope)), 0.0)
+
+
+def sph_avisc2(ctx, call, args):
+    """sph_A2(B, A, ...): sph_A0 with a pair-symmetric 1-D MUSCL reconstruction along x.
+
+    ``B`` is the x-slope of ``A_x`` at each particle (e.g. ``sph_G00(v, ...)`` in 1-D). With
+    the pair's slope ``s = (A_j - A_i)_x / x_ji``, each side is limited by its own slope:
+    ``A_L = A_i + minmod(B_i, s) r_ji/2``, ``A_R = A_j - minmod(B_j, s) r_ji/2``, and the
+    term is sph_A0's with ``A_R - A_L`` in place of ``A_j - A_i``. Swapping i and j reverses
+    the reconstructed jump, so the pair terms weighted by ``m_i/rho_i`` are equal and
+    opposite, ``sum_i m_i/rho_i sph_A2_i = 0``: momentum is conserved (also with a
+    coefficient symmetric in the pair, e.g. ``(c_i + c_j)/2`` split over two calls).
+    ``sph_A1`` (the original's) limits both sides with ``B_i``: its pair forces differ by the
+    slope difference, which loses momentum at a shock (cases/swe_dam_break.yaml at nx = 200,
+    t = 0.1 s: 0.14 % of it with alpha = 1, 0.50 % with alpha = 0.1;
+    docs/validation/swe_dam_break.json).
+    """
+    p = _Pairs(ctx, call, args, 1, vector=True)
+    dim = p.src.dim
+    if p.A.tshape != (dim,):
+        raise ArgumentProblem(
+            f"sph_A2 needs a vector operand, not {describe_shape(p.A.tshape)}", arg=1
+        )
+    (b,), (bnode,) = p.lead_args
+    B = operand(ctx, p.src, b, bnode, vector=True)
+    bi = B.i[..., 0] if B.tshape else B.i
+    bj = B.j[..., 0] if B.tshape else B.j
+    rx = p.r_ji[..., 0]
+    slope = jnp.where(rx != 0, (p.A.j[..., 0] - p.A.i[..., 0]) / jnp.where(rx != 0, rx, 1.0), 0.0)
+    a_left = p.A.i + pair(_minmod(bi, slope), (1,)) * p.r_ji / 2
+    a_right = p.A.j - pair(_minmod(bj, slope), (1,)) * p.r_ji / 2
+    return _avisc(p, a_right - a_left)
+
+
 TABLE = [
     ("sph_S", FIVE, sph_sample, "SPH interpolation sum_j A_j V_j W (self included)", False),
     ("sph_X", FIVE, sph_xsample, "XSPH smoothing sum_j (A_j - A_i) V_j W", False),
@@ -287,6 +325,13 @@ TABLE = [
     ("sph_A", FIVE, sph_avisc0, "artificial-viscosity term (bare)", True),
     ("sph_A0", FIVE, sph_avisc0, "same as sph_A", True),
     ("sph_A1", SIX, sph_avisc1, "artificial viscosity with a 1-D MUSCL reconstruction", True),
+    (
+        "sph_A2",
+        SIX,
+        sph_avisc2,
+        "artificial viscosity with a pair-symmetric 1-D MUSCL reconstruction (conserves momentum)",
+        True,
+    ),
 ]
 
 

@@ -144,13 +144,21 @@ def reference(name, x, f):
                 R = 0.2 * (Ri + Rj)
             fac = (W(d, hij) / W(0.5 * (B[i] + B[j]), hij)) ** 4
             term = -R * r * m[j] * rho[i] * Fp * fac
-        elif name in ("sph_A", "sph_A0", "sph_A1"):
+        elif name in ("sph_A", "sph_A0", "sph_A1", "sph_A2"):
             ui, uj = u[i].copy(), u[j].copy()
             if name == "sph_A1":
                 slope = (u[j][0] - u[i][0]) / r[0] if r[0] != 0 else 0.0
                 ratio = slope / sp[i] if sp[i] != 0 else 0.0
                 lim = min(max(ratio, 0.0), 1.0) * sp[i]
                 ui, uj = ui + lim * r / 2, uj - lim * r / 2
+            elif name == "sph_A2":  # minmod of the pair's slope and each side's own slope
+                slope = (u[j][0] - u[i][0]) / r[0] if r[0] != 0 else 0.0
+
+                def minmod(a, b):
+                    return np.sign(a) * min(abs(a), abs(b)) if a * b > 0 else 0.0
+
+                ui = ui + minmod(sp[i], slope) * r / 2
+                uj = uj - minmod(sp[j], slope) * r / 2
             dot = (uj - ui) @ r
             term = -r * dot * Vj * Fp / d**2 if dot < 0 else 0 * r
         else:
@@ -177,6 +185,7 @@ EXPRESSIONS = {
     "sph_A": "sph_A(u, m, rho, K, h)",
     "sph_A0": "sph_A0(u, m, rho, K, h)",
     "sph_A1": "sph_A1(sp, u, m, rho, K, h)",
+    "sph_A2": "sph_A2(sp, u, m, rho, K, h)",
 }
 
 
@@ -202,3 +211,24 @@ def test_divergence_of_a_matrix_is_a_vector(setup):
         Fp = float(k.derivative(np.asarray(d), np.asarray(hij))) / d
         want[i] += -((f["M"][j] - f["M"][i]) @ r) * f["m"][j] / f["rho"][j] * Fp
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
+
+
+def test_the_pair_symmetric_muscl_viscosity_conserves_momentum(setup):
+    # sum_i V_i a_i: sph_A2's pair terms are equal and opposite (each side limited by its own
+    # slope), sph_A1's are not (both sides limited by B_i)
+    scene, _, _ = setup
+    total = {
+        op: np.asarray(
+            scene.evaluate_global(f"fsum(m/rho*{op}(sp, u, m, rho, {KERNEL}, h))", scene.state)
+        )
+        for op in ("sph_A1", "sph_A2")
+    }
+    scale = np.max(
+        np.abs(
+            np.asarray(
+                scene.evaluate_global(f"m/rho*sph_A2(sp, u, m, rho, {KERNEL}, h)", scene.state)
+            )
+        )
+    )
+    assert np.max(np.abs(total["sph_A2"])) < 1e-12 * scale * N_SIDE**2
+    assert np.max(np.abs(total["sph_A1"])) > 1e-3 * scale
