@@ -219,13 +219,40 @@ VARIANTS = [
 ]
 
 
+def summary(runs: list[dict]) -> dict:
+    """The ``nauticle report`` summary: L1 errors and the shock position per resolution."""
+    return {
+        "title": "Shallow-water wet-bed dam break (Stoker; dissertation figures 5.1-5.2)",
+        "reference": f"exact Stoker solution, h_L = {H_L:g} m, h_R = {H_R:g} m, t = {T_END:g} s",
+        "metric": "L1 error of the depth h [m] over the domain",
+        "rows": [
+            {
+                "label": f"nx = {m['nx']}",
+                "particles": m["particles"],
+                "steps": m["steps"],
+                "wall_s": m["run_s"],
+                "error": m["L1_h"],
+                "checks": {
+                    "L1(u) [m/s]": f"{m['L1_u']:.4f}",
+                    "shock error [spacings]": f"{m['shock_error_spacings']:+.2f}",
+                },
+            }
+            for m in runs
+        ],
+        "figure": "swe_dam_break.png",
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nx", type=int, nargs="+", default=[100, 200, 400, 800])
     ap.add_argument("--variants", action=argparse.BooleanOptionalAction, default=True)
     ap.add_argument("--variant-nx", type=int, default=200)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    ap.add_argument("--fast", action="store_true", help="nx = 50 and 100, no variants (for CI)")
     args = ap.parse_args()
+    if args.fast:
+        args.nx, args.variants = [50, 100], False
     hm, um, s = stoker()
     print(f"exact: h_m = {hm:.6f} m, u_m = {um:.6f} m/s, S = {s:.6f} m/s")
     runs = [run(nx) for nx in args.nx]
@@ -258,6 +285,7 @@ def main() -> None:
         "exact": {"h_m": hm, "u_m": um, "S": s, "h_L": H_L, "h_R": H_R, "g": G, "t": T_END},
         "runs": [r for r, _ in runs],
         "variants": variants,
+        "summary": summary([r for r, _ in runs]),
     }
     (args.out / "swe_dam_break.json").write_text(json.dumps(payload, indent=2) + "\n")
     keys = [k for k in rows[0] if not isinstance(rows[0][k], dict)]
