@@ -9,7 +9,7 @@ of :mod:`operators.requirements`.
 
 from sfl.registry import Registry, install_default
 
-from . import arithmetic, integrators, laws, logic, probes, random, reductions, sph, tensor
+from . import arithmetic, integrators, laws, logic, md, probes, random, reductions, sph, tensor
 from .kernels import KERNELS
 
 BOUNDARY_CODES = {"periodic": 0, "symmetric": 1, "cutoff": 2}
@@ -18,7 +18,8 @@ BOUNDARY_CODES = {"periodic": 0, "symmetric": 1, "cutoff": 2}
 def build_registry() -> Registry:
     """A fresh registry holding the whole standard vocabulary."""
     reg = Registry()
-    for module in (arithmetic, tensor, logic, random, integrators, reductions, sph, laws, probes):
+    modules = (arithmetic, tensor, logic, random, integrators, reductions, sph, laws, md, probes)
+    for module in modules:
         module.register(reg)
     reg.constant("pi", 3.141592653589793, "pi")
     reg.constant("true", 1.0, "1")

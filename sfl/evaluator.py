@@ -231,7 +231,7 @@ def _evaluate_call(node: Call, ctx: Context) -> Val:
             )
     args = [evaluate(a, ctx) for a in node.args]
     for i in spec.static_args:
-        if args[i].static is None:
+        if i < len(args) and args[i].static is None:
             a = node.args[i]
             raise SFLArgumentError(
                 f"argument {i + 1} of {spec.name} must be known before the run (it decides "

@@ -118,9 +118,10 @@ def test_kuramoto_matches_brute_force(layout, tmp_path):
 
 
 def test_every_interaction_law_has_an_oracle():
-    # kuramoto: here; nbody: tests/physics/test_nbody.py; spring: tests/physics/test_springs.py
+    # kuramoto: here; nbody: tests/physics/test_nbody.py; spring: tests/physics/test_springs.py;
+    # md, md_energy: tests/physics/test_lennard_jones.py
     laws = {n for n, s in REGISTRY.functions.items() if s.category == "interaction"}
-    assert laws == {"kuramoto", "nbody", "spring"}
+    assert laws == {"kuramoto", "nbody", "spring", "md", "md_energy"}
 
 
 def test_lattice_neighbours_at_the_radius_count():
