@@ -172,7 +172,7 @@ def cmd_report(args) -> int:
         raise SystemExit(f"error: {out} does not exist (give --run to make the results first)")
     path = report.render(out, runs)
     print(f"report: {path}")
-    return 0 if runs is None or all(r["returncode"] == 0 for r in runs) else 1
+    return 0 if runs is None or all(r["returncode"] in (0, None) for r in runs) else 1
 
 
 def cmd_functions(args) -> int:

@@ -46,6 +46,10 @@ def run_scripts(out: Path, fast: bool, root: Path = ROOT, log=print) -> list[dic
     out.mkdir(parents=True, exist_ok=True)
     done = []
     for script in found:
+        if fast and '"--fast"' not in script.read_text():
+            log(f"skipping {script.relative_to(root)}: it has no fast mode")
+            done.append({"script": script.name, "returncode": None, "seconds": 0.0})
+            continue
         cmd = [sys.executable, str(script), "--out", str(out)] + (["--fast"] if fast else [])
         log(f"running {script.relative_to(root)}{' --fast' if fast else ''} ...")
         started = time.perf_counter()
@@ -131,11 +135,15 @@ def render(folder: Path, runs: list[dict] | None = None) -> Path:
         "",
     ]
     if runs:
-        failed = [r for r in runs if r["returncode"] != 0]
+        ran = [r for r in runs if r["returncode"] is not None]
+        failed = [r for r in ran if r["returncode"] != 0]
+        skipped = [r["script"] for r in runs if r["returncode"] is None]
         lines += [
-            f"Scripts run: {len(runs)} ({len(failed)} failed"
+            f"Scripts run: {len(ran)} ({len(failed)} failed"
             + (": " + ", ".join(r["script"] for r in failed) if failed else "")
-            + f"), {sum(r['seconds'] for r in runs):.0f} s in all.",
+            + f"), {sum(r['seconds'] for r in ran):.0f} s in all"
+            + (f"; without a fast mode, not run: {', '.join(skipped)}" if skipped else "")
+            + ".",
             "",
         ]
     if not found:

@@ -1,0 +1,306 @@
+"""Solitary-wave speed against amplitude (dissertation chapter 4, figs. 4.3 and 4.4).
+
+Runs cases/solitary_wave.yaml (a wet-bed dam break in a channel of still-water depth
+H = 0.103 m with penalty-force walls, docs/walls.md) for each column height H' and resolution
+nH = H/dx, and treats the crest trajectory as the dissertation does: the crest position and
+height (sampled every 5 ms of simulated time) are smoothed with a moving average over 20
+samples (dT = 0.1 s), the smoothed series is resampled on a grid of step dT, and the speed
+is the central difference of the smoothed position on that grid, (x(t + dT) - x(t - dT))/2dT
+(differences of neighbouring samples of the smoothed series are several times noisier).
+Only the crest's first passage through a window away from both ends is used (default: from
+1.2 m past the gate to 0.6 m before the far wall). Each point is an instantaneous amplitude A/H and speed
+c/sqrt(gH), compared with the first-order (KdV) speed c1 = c0 (1 + A/2H) and the
+second-order (Laitone 1960) speed c2 = c0 (1 + A/2H - 3A^2/20H^2); sigma_II and sigma_I are
+the RMS deviations from c2 and c1 over the points, relative to c0 (the dissertation's eq.
+4.11), bias_II and bias_I the mean deviations.
+
+Two crest trackers, both written by the scene and both reported:
+
+* ``highest`` (the dissertation's): the x and y of the highest particle (y + dx/2 is the
+  surface, as the still water's top row sits dx/2 below it). At these resolutions the surface
+  particles near the crest differ in height by less than their jitter, so this x jumps
+  between particles several dx apart and its central differences stay noise after smoothing.
+* ``cap`` (the default, figure and CSV): x is the centroid of the particles above half the
+  crest height, weighted by their height above that level (continuous in the positions);
+  A is the water depth there, the particles' volume m/rho per unit length under a hat of
+  half-width 2 dx, above the still-water depth measured the same way at x = 0.5 m before the
+  wave comes.
+
+Writes docs/validation/solitary_wave.csv (one row per point), .png (c/sqrt(gH) against A/H
+with the c1 and c2 curves, as fig. 4.3) and .json (the command, the machine, a summary per
+run). The crest series of each run are kept in benchmarks/results/solitary_wave/ (not
+committed); ``--reuse`` reads them instead of running again. ::
+
+    python benchmarks/validation/solitary_wave.py [--nH 10 13 15] [--Hc 0.17 0.24] [--Lc 3]
+        [--set cfac=40 ...] [--reuse]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from common import RESULTS, save  # noqa: E402
+
+import nauticle_jax as nj  # noqa: E402
+
+SCENE = ROOT / "cases" / "solitary_wave.yaml"
+G, H = 9.81, 0.103
+C0 = np.sqrt(G * H)
+GATE = 0.13  # the column's length: the gate stands this far from the end wall
+COLUMNS = ["t", "x_highest", "y_highest", "x_cap", "depth_cap", "depth_ahead", "y_left"]
+
+
+def c1(a):
+    """First-order (KdV) speed over c0 at relative amplitude a = A/H."""
+    return 1 + a / 2
+
+
+def c2(a):
+    """Second-order (Laitone 1960) speed over c0."""
+    return 1 + a / 2 - 3 * a**2 / 20
+
+
+def simulate(hc: float, nh: int, lc: float, precision: str, sets: dict, cache: Path, reuse: bool):
+    """One run: the crest series (COLUMNS) and its cost; cached as .npz + .json."""
+    tag = f"Hc{hc:g}_nH{nh}_Lc{lc:g}_{precision}" + "".join(f"_{k}{v}" for k, v in sets.items())
+    npz, meta = cache / f"{tag}.npz", cache / f"{tag}.json"
+    if reuse and npz.exists() and meta.exists():
+        print(f"  reusing {npz}", flush=True)
+        return {**json.loads(meta.read_text()), "series": np.load(npz)["series"]}
+    started = time.perf_counter()
+    scene = nj.load(SCENE, overrides={"Hc": hc, "nH": nh, "Lc": lc, **sets}, precision=precision)
+    consts = scene.setup.constant_values
+    n = int(scene.plan.n)
+    last = {"print": started, "alive": None}
+
+    def progress(info):
+        last["alive"] = info.alive
+        now = time.perf_counter()
+        if now - last["print"] > 60 or info.time >= info.simulated_time - 1e-9:
+            last["print"] = now
+            print(
+                f"  H'={hc} nH={nh}: t={info.time:.2f}/{info.simulated_time:.2f} s "
+                f"steps={info.total_steps} wall={now - started:.0f} s",
+                flush=True,
+            )
+
+    result = scene.run(vtk=False, hdf5=False, progress=progress)
+    info = {
+        "Hc": hc,
+        "nH": nh,
+        "Lc": lc,
+        "set": sets,
+        "precision": precision,
+        "L": float(consts["L"]),
+        "dx": float(consts["dx"]),
+        "c/c0": float(consts["c"]) / C0,
+        "particles": n,
+        "lost": 0 if last["alive"] is None else n - int(last["alive"]),
+        "steps": int(result.steps),
+        "run_s": round(float(result.seconds), 1),
+        "wall_s": round(time.perf_counter() - started, 1),
+    }
+    series = np.concatenate([frame[0] for frame in result.series])
+    cache.mkdir(parents=True, exist_ok=True)
+    np.savez(npz, series=series)
+    meta.write_text(json.dumps(info, indent=1) + "\n")
+    return {**info, "series": series}
+
+
+def moving_average(a: np.ndarray, n: int) -> np.ndarray:
+    return np.convolve(a, np.ones(n) / n, mode="valid")
+
+
+def crest_points(run: dict, crest: str, start: float, stop: float, width: int) -> dict:
+    """Instantaneous (t, x, A/H, c/c0) of the crest in the window, on a grid of ``width``."""
+    col = dict(zip(COLUMNS, run["series"].T))
+    t = col["t"]
+    if crest == "cap":
+        x = col["x_cap"]
+        amp = (col["depth_cap"] - col["depth_ahead"][t < 0.5].mean()) / H
+    else:
+        x = col["x_highest"]
+        amp = (col["y_highest"] + run["dx"] / 2 - H) / H
+    # from the first sample of a real wave (A/H > 0.05: before it comes, the highest particle
+    # is surface noise anywhere) past the window's start, to its first arrival at the far end
+    begin = np.nonzero((x < run["L"] - GATE - start) & (amp > 0.05))[0]
+    if len(begin) == 0:
+        raise SystemExit(f"H'={run['Hc']} nH={run['nH']}: no crest reached the window")
+    i0 = begin[0]
+    past = np.nonzero(x[i0:] <= stop)[0]
+    i1 = i0 + past[0] if len(past) else len(t)
+    if i1 - i0 < 3 * width:
+        raise SystemExit(f"H'={run['Hc']} nH={run['nH']}: the crest spent too little time there")
+    ts, xs, amps = (moving_average(a[i0:i1], width) for a in (t, x, amp))
+    # resampled on a grid of the filter width dT; speed: central differences on that grid
+    idx = np.arange(width, len(ts) - width, width)
+    c = -(xs[idx + width] - xs[idx - width]) / (ts[idx + width] - ts[idx - width]) / C0
+    return {"t": ts[idx], "x": xs[idx], "A/H": amps[idx], "c/c0": c}
+
+
+def summarise(run: dict, pts: dict) -> dict:
+    a, c = pts["A/H"], pts["c/c0"]
+    keys = ("Hc", "nH", "L", "c/c0", "particles", "lost", "steps", "run_s", "wall_s")
+    return {
+        **{("sound speed/c0" if k == "c/c0" else k): run[k] for k in keys},
+        "H/dx": round(H / run["dx"], 3),
+        "points": len(a),
+        "t range": [round(float(pts["t"][0]), 3), round(float(pts["t"][-1]), 3)],
+        "x range": [round(float(pts["x"][0]), 3), round(float(pts["x"][-1]), 3)],
+        "A/H range": [round(float(a.max()), 4), round(float(a.min()), 4)],
+        "mean A/H": float(a.mean()),
+        "mean c/c0": float(c.mean()),
+        "mean c2/c0": float(c2(a).mean()),
+        "mean c1/c0": float(c1(a).mean()),
+        "bias_II": float(np.mean(c - c2(a))),
+        "bias_I": float(np.mean(c - c1(a))),
+        "sigma_II": float(np.sqrt(np.mean((c - c2(a)) ** 2))),
+        "sigma_I": float(np.sqrt(np.mean((c - c1(a)) ** 2))),
+    }
+
+
+def plot(results: list[tuple[dict, dict]], path: Path, crest: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    lo = min(p["A/H"].min() for _, p in results)
+    hi = max(p["A/H"].max() for _, p in results)
+    a = np.linspace(max(0.0, lo - 0.03), hi + 0.03, 200)
+    ax.plot(a, c1(a), "k--", lw=1, label="1st order (KdV) c1")
+    ax.plot(a, c2(a), "k-", lw=1, label="2nd order (Laitone) c2")
+    markers = "osD^vP*X"
+    resolutions = sorted({s["nH"] for s, _ in results})
+    colours = {0.17: "tab:blue", 0.24: "tab:red"}
+    for s, p in results:
+        ax.plot(
+            p["A/H"],
+            p["c/c0"],
+            markers[resolutions.index(s["nH"]) % len(markers)],
+            ms=4.5,
+            mfc="none",
+            color=colours.get(s["Hc"], "tab:green"),
+            label=f"H' = {s['Hc']} m, H/dx = {s['nH']}: σII = {s['sigma_II']:.4f}",
+        )
+    ax.set_xlabel("A/H")
+    ax.set_ylabel("c/√(gH)")
+    ax.set_title(f"Solitary wave, 2-D SPH with penalty walls (crest tracker: {crest})", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--nH", type=int, nargs="+", default=[10, 13, 15], help="rows over H")
+    ap.add_argument("--Hc", type=float, nargs="+", default=[0.17, 0.24], help="column height H'")
+    ap.add_argument("--Lc", type=float, default=3.0, help="channel length, m")
+    ap.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE", help="more overrides")
+    ap.add_argument("--precision", default="double")
+    ap.add_argument("--crest", choices=["cap", "highest"], default="cap", help="for the figure")
+    ap.add_argument("--start", type=float, default=1.2, help="window start, m past the gate")
+    ap.add_argument("--stop", type=float, default=0.6, help="window end, m from the far wall")
+    ap.add_argument("--width", type=int, default=20, help="moving-average samples")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "validation")
+    ap.add_argument("--cache", type=Path, default=RESULTS / "solitary_wave")
+    ap.add_argument("--reuse", action="store_true", help="read cached runs instead of running")
+    args = ap.parse_args()
+    sets = dict(s.split("=", 1) for s in args.set)
+
+    runs = []
+    for hc in args.Hc:
+        for nh in args.nH:
+            run = simulate(hc, nh, args.Lc, args.precision, sets, args.cache, args.reuse)
+            pts = {
+                m: crest_points(run, m, args.start, args.stop, args.width)
+                for m in ("cap", "highest")
+            }
+            runs.append({"summary": {m: summarise(run, p) for m, p in pts.items()}, "points": pts})
+
+    head = (
+        f"{'H/dx':>4} {'Hc':>5} {'parts':>6} {'steps':>6} {'wall s':>6} {'pts':>3} {'A/H':>6} "
+        f"{'c/c0':>6} {'c2/c0':>6} {'c1/c0':>6} {'biasII':>7} {'sigII':>6} {'biasI':>7} {'sigI':>6}"
+    )
+    for method in ("cap", "highest"):
+        print(f"\ncrest tracker: {method}" + (" (figure, CSV)" if method == args.crest else ""))
+        print(head)
+        for r in runs:
+            s = r["summary"][method]
+            print(
+                f"{s['nH']:>4} {s['Hc']:>5} {s['particles']:>6} {s['steps']:>6} "
+                f"{s['wall_s']:>6.0f} {s['points']:>3} {s['mean A/H']:>6.3f} "
+                f"{s['mean c/c0']:>6.3f} {s['mean c2/c0']:>6.3f} {s['mean c1/c0']:>6.3f} "
+                f"{s['bias_II']:>7.4f} {s['sigma_II']:>6.4f} {s['bias_I']:>7.4f} "
+                f"{s['sigma_I']:>6.4f}"
+            )
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    with open(args.out / "solitary_wave.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["crest", "Hc", "nH", "t", "x", "A/H", "c/c0", "c1/c0", "c2/c0"])
+        for r in runs:
+            for method in ("cap", "highest"):
+                s, p = r["summary"][method], r["points"][method]
+                for k in range(len(p["t"])):
+                    a = p["A/H"][k]
+                    values = (p["t"][k], p["x"][k], a, p["c/c0"][k], c1(a), c2(a))
+                    w.writerow([method, s["Hc"], s["nH"]] + [f"{v:.6g}" for v in values])
+    results = [(r["summary"][args.crest], r["points"][args.crest]) for r in runs]
+    plot(results, args.out / "solitary_wave.png", args.crest)
+    payload = {
+        "scene": str(SCENE.relative_to(ROOT)),
+        "settings": {
+            k: (str(v.resolve().relative_to(ROOT)) if isinstance(v, Path) else v)
+            for k, v in vars(args).items()
+        },
+        "runs": [r["summary"] for r in runs],
+        "summary": report_summary([r["summary"] for r in runs], args.crest),
+    }
+    print(f"saved {save('solitary_wave', payload, args.out / 'solitary_wave.json')}")
+    print(f"saved {args.out / 'solitary_wave.csv'} and {args.out / 'solitary_wave.png'}")
+
+
+def report_summary(runs: list[dict], crest: str = "cap") -> dict:
+    """The ``nauticle report`` summary: RMS deviation of the crest speed from c2 per run."""
+    rows = []
+    for r in runs:
+        s = r[crest]
+        rows.append(
+            {
+                "series": f"H' = {s['Hc']:g} m",
+                "label": f"H/dx = {s['nH']:g}",
+                "particles": s["particles"],
+                "steps": s["steps"],
+                "wall_s": s["wall_s"],
+                "error": s["sigma_II"],
+                "checks": {
+                    "mean A/H": f"{s['mean A/H']:.3f}",
+                    "mean c/c0 (c2/c0)": f"{s['mean c/c0']:.3f} ({s['mean c2/c0']:.3f})",
+                    "closer to c2 than c1": "yes" if s["sigma_II"] < s["sigma_I"] else "no",
+                },
+            }
+        )
+    return {
+        "title": "Solitary wave in a wave channel (dissertation chapter 4, figures 4.3-4.4)",
+        "reference": "first-order (KdV) c1 = c0(1 + A/2H) and second-order (Laitone) "
+        "c2 = c0(1 + A/2H - 3A^2/20H^2), c0 = sqrt(gH)",
+        "metric": f"RMS deviation of the crest speed from c2, over c0 ({crest} tracker)",
+        "rows": rows,
+        "figure": "solitary_wave.png",
+    }
+
+
+if __name__ == "__main__":
+    main()
