@@ -35,7 +35,7 @@ from common import machine  # noqa: E402
 import nauticle_jax as nj  # noqa: E402
 
 SCENE = ROOT / "cases" / "dam_break.yaml"
-DATA = ROOT.parent / "shared" / "reference" / "data" / "lobovsky2014"
+DATA = Path(__file__).resolve().parent / "data" / "lobovsky2014"  # see data/README.md
 G, H, RHO0 = 9.81, 0.3, 1000.0
 # Martin & Moyce 1952, square column (n^2 = 1): T = t sqrt(g/a), Z = x/a (validation.md section 2)
 MARTIN_MOYCE = np.array(
@@ -73,7 +73,7 @@ def gaussian_filter(t: np.ndarray, y: np.ndarray, sigma: float) -> np.ndarray:
 
 def experiment_sensor(n: int) -> np.ndarray:
     """Lobovsky's event 5, sensor ``n``: columns t sqrt(g/H), p/(rho g H)."""
-    return np.loadtxt(DATA / f"Fig18_peak_event_5_sensors_{SENSOR_FILES[n]}.dat")
+    return np.loadtxt(DATA / f"Fig18_peak_event_5_sensors_{SENSOR_FILES[n]}.dat.gz")
 
 
 def first_rise(tstar: np.ndarray, p: np.ndarray, level: float = 0.1) -> float:
@@ -123,7 +123,7 @@ def lobovsky(nH: int) -> tuple[dict, dict]:
         plots[f"p{n}"] = pf
     tl = lv[:, 0] * np.sqrt(G / H)
     for k, gauge in enumerate(("H1", "H2", "H3", "H4"), start=1):
-        exp = np.loadtxt(DATA / f"Fig16_WaterLevels_{LEVEL_FILES[gauge]}.dat")
+        exp = np.loadtxt(DATA / f"Fig16_WaterLevels_{LEVEL_FILES[gauge]}.dat.gz")
         inside = exp[:, 0] <= tl[-1]
         sim = np.interp(exp[inside, 0], tl, lv[:, k] / H)
         metrics[f"level_{gauge}_rms"] = float(np.sqrt(np.mean((sim - exp[inside, 1]) ** 2)))
@@ -217,7 +217,7 @@ def plot(lob: list[tuple[dict, dict]], mm: list[tuple[dict, dict]], path: Path) 
         ax.legend(fontsize=7)
     ax = axes[1][0]
     for k, gauge in enumerate(("H1", "H4")):
-        exp = np.loadtxt(DATA / f"Fig16_WaterLevels_{LEVEL_FILES[gauge]}.dat")
+        exp = np.loadtxt(DATA / f"Fig16_WaterLevels_{LEVEL_FILES[gauge]}.dat.gz")
         ax.plot(exp[:, 0], exp[:, 1], "k" if k == 0 else "k--", lw=0.6, label=f"{gauge} exp.")
         for m, pl in lob:
             tl, lvl = pl[f"level_{gauge}"]
