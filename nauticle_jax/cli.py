@@ -241,6 +241,15 @@ def cmd_fit(args) -> int:
     target = read_target(args.target, column=args.target_column, dataset=args.target_dataset)
     checkpoint = args.checkpoint if args.checkpoint != "none" else None
 
+    if args.dt is not None:
+        print(f"time steps: a fixed dt = {args.dt:g} (the fixed-dt form)", flush=True)
+    elif scene.plan.dt_mode == "variable":
+        print(
+            "time steps: the scene's own, recorded by a run with the starting values "
+            f"(dt rule: {args.dt_rule})",
+            flush=True,
+        )
+
     def progress(row):
         values = "  ".join(f"{k} = {v:.8g}" for k, v in row["params"].items())
         print(
@@ -258,7 +267,10 @@ def cmd_fit(args) -> int:
         steps=args.steps,
         lr=args.lr,
         tol=args.tol,
+        gtol=args.gtol,
         dt=args.dt,
+        dt_rule=args.dt_rule,
+        rounds=args.rounds,
         checkpoint=checkpoint,
         window=args.window,
         progress=progress,
@@ -268,7 +280,8 @@ def cmd_fit(args) -> int:
     fitted = ", ".join(f"{k} = {v:.8g}" for k, v in result.values.items())
     print(
         f"{'converged' if result.converged else 'not converged'} ({result.message}) after "
-        f"{len(result.history) - 1} iterations in {result.seconds:.1f} s: {fitted}; wrote "
+        f"{result.iterations} iterations in {result.seconds:.1f} s on {result.time_steps}: "
+        f"{fitted}; wrote "
         f"{', '.join(str(p) for p in paths.values())}"
     )
     return 0
@@ -368,7 +381,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lr", type=float, default=0.05, help="Adam's learning rate (log scale)")
     p.add_argument("--tol", type=float, default=1e-6, help="relative loss change to stop at")
     p.add_argument(
-        "--dt", type=float, help="a fixed time step (required when an equation assigns dt)"
+        "--gtol",
+        type=float,
+        default=1e-10,
+        help="gradient norm (with respect to the logarithms of positive parameters) to stop at",
+    )
+    p.add_argument(
+        "--dt",
+        type=float,
+        help="fit the fixed-dt form: the dt equation dropped, every step this long "
+        "(default: a scene whose equations assign dt is fitted on its own steps)",
+    )
+    p.add_argument(
+        "--dt-rule",
+        choices=("hold", "differentiate"),
+        default="hold",
+        help="on the scene's own steps: hold its dt rule fixed under differentiation "
+        "(default) or differentiate through it (keeping the recorded step counts)",
+    )
+    p.add_argument(
+        "--rounds",
+        type=int,
+        default=3,
+        help="on the scene's own steps: record them again with the fitted values and refit "
+        "while they change, this many schedules at most",
     )
     p.add_argument(
         "--window",

@@ -54,7 +54,7 @@ def describe_plan(scene) -> str:
         who = [e.name for e in plan.equations if e.lhs == "dt"]
         lines.append(
             f"  time step: variable dt, assigned by equation {_list(who)} "
-            "(a while-loop per frame; forward only)"
+            "(a while-loop per frame; rollouts and fits replay a run's recorded steps)"
         )
     lines.append(
         f"  schedule: simulated_time {plan.simulated_time:g}, output every "

@@ -1,7 +1,7 @@
 """Fitting scene constants to a measured time series by gradient descent (optax).
 
->>> target = read_target("energy.csv")                  # columns: time, value
->>> result = fit(scene, {"nu": 0.01}, target, "fsum(mass*transpose(v)*v)/2/E0", dt=3e-4)
+>>> target = read_target("energy.txt")                  # columns: time, value
+>>> result = fit(scene, {"nu": 0.01}, target, "fsum(mass*transpose(v)*v)/2/E0")
 >>> result.values["nu"], result.save("out/fit")
 
 The loss is the relative mean squared error between the observable, recorded at every step
@@ -11,6 +11,16 @@ positive starting value are optimised through their logarithm (scale-free steps,
 stay positive). Optimisers: ``adam`` (optax.adam) and ``lbfgs`` (optax.lbfgs with its zoom
 line search). The fit stops after ``steps`` iterations, or when the relative change of the
 loss stays below ``tol`` for three iterations, or the gradient norm falls below ``gtol``.
+
+Time steps: a scene whose equations assign ``dt`` is fitted on its own steps (the default):
+a run with the starting values to the first output time at or after the last target time
+records them (:mod:`nauticle_jax.schedule`), and the rollout replays them with the rule held
+fixed (``dt_rule="hold"``) or differentiated (``"differentiate"``). When the fit has
+converged the steps are recorded again with the fitted values; if they differ (the rule
+depends on a fitted constant), the fit continues from there on the new steps, for at most
+``rounds`` schedules. ``dt=`` fits the scene's fixed-dt form instead (every step that long):
+its numerical error is that of dt, so fitted constants absorb the difference from the
+scene's own steps (README, "Gradients and fitting").
 """
 
 from __future__ import annotations
@@ -21,6 +31,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import jax
 import jax.numpy as jnp
@@ -35,6 +46,7 @@ from .rollout import (
     interpolate,
     overflow_as_capacity_error,
 )
+from .schedule import DT_RULES, HOLD, StepSchedule, record_schedule
 from .sweep import _scene_with_leaves
 
 
@@ -133,6 +145,9 @@ class FitResult:
     model_initial: np.ndarray | None = None
     model_final: np.ndarray | None = None
     target: Target | None = None
+    iterations: int = 0  # optimiser updates (over every schedule round)
+    time_steps: str = ""  # which steps the model took: fixed dt, or the scene's own
+    schedule: StepSchedule | None = None  # the scene's own steps fitted on last, if so
 
     def save(self, folder: str | Path, plot: bool = True) -> dict[str, Path]:
         """Write ``fit.json``, ``fit_history.csv`` and (if asked) ``fit.png``."""
@@ -148,7 +163,8 @@ class FitResult:
                     "converged": self.converged,
                     "message": self.message,
                     "seconds": self.seconds,
-                    "iterations": len(self.history),
+                    "iterations": self.iterations,
+                    "time_steps": self.time_steps,
                     "final_loss": self.history[-1]["loss"] if self.history else None,
                 },
                 indent=2,
@@ -192,6 +208,20 @@ class FitResult:
         return Path(path)
 
 
+SCHEDULE_RTOL = 1e-9  # steps this close (relative) count as the same: no further round
+
+
+def schedule_end(plan, t_last: float) -> float:
+    """Where a recorded schedule for data up to ``t_last`` ends: the first output time of a
+    run at or after ``t_last`` (a multiple of ``print_interval``, or ``simulated_time``), so
+    that its steps are exactly the run's and the data are interpolated between them."""
+    k = max(1, math.ceil(t_last / plan.print_interval - 1e-9))
+    t_end = float(f"{k * plan.print_interval:.15g}")
+    if plan.simulated_time >= t_last:
+        t_end = min(t_end, plan.simulated_time)
+    return t_end
+
+
 def fit(
     scene,
     initial: dict[str, float | None],
@@ -204,6 +234,8 @@ def fit(
     tol: float = 1e-6,
     gtol: float = 1e-10,
     dt: float | None = None,
+    dt_rule: str = HOLD,
+    rounds: int = 3,
     checkpoint: str | None = "step",
     window: int | None = None,
     progress: Callable[[dict], None] | None = None,
@@ -211,7 +243,12 @@ def fit(
     """Fit scene parameters so that ``observable`` follows ``target`` (see module docstring).
 
     ``initial`` maps parameter names to starting values (None: the scene's value).
-    ``dt`` fixes the time step (required for scenes whose equations assign ``dt``).
+    ``dt`` fixes the time step (the fixed-dt form). Without it a scene whose equations
+    assign ``dt`` is differentiated on its own steps (:mod:`nauticle_jax.schedule`), with
+    the rule held fixed (``dt_rule="hold"``) or differentiated (``"differentiate"``): the
+    steps are recorded with the starting values, and after the fit with the fitted values;
+    if those differ, the fit goes on from there on the new steps, for at most ``rounds``
+    schedules in all.
     """
     import optax
 
@@ -222,36 +259,20 @@ def fit(
     dtype = scene.program.dtype
     start = {n: float(np.asarray(params0[n]) if (v := initial[n]) is None else v) for n in names}
     log_scale = {n: start[n] > 0 for n in names}
-    if dt is None and scene.plan.dt_mode == "variable":
-        Rollout(scene, steps=1, observables=[observable])  # raises the variable-dt advice
+    if optimizer not in ("adam", "lbfgs"):
+        raise CaseError(f"unknown optimizer '{optimizer}': use adam or lbfgs")
+    if rounds < 1:
+        raise CaseError(f"rounds must be at least 1, not {rounds}")
+    if dt_rule not in DT_RULES:
+        raise CaseError(f"unknown dt rule mode '{dt_rule}': use {' or '.join(DT_RULES)}")
+    replay = dt is None and scene.plan.dt_mode == "variable"
     if dt is not None and dt != scene.plan.dt:
         scene = fixed_dt_form(scene, dt)  # built once, before any tracing
     step_dt = scene.plan.dt
     data_all = jnp.asarray(target.values, dtype)
     scale = jnp.maximum(jnp.mean(data_all**2), jnp.finfo(dtype).tiny)
-    rollouts: dict[int, tuple] = {}
     n_points = len(target.times)
-
-    def rollout_for(points: int):
-        """A rollout just long enough for the first ``points`` target values (cached)."""
-        if points not in rollouts:
-            t_max = float(target.times[points - 1])
-            n_steps = max(1, int(math.ceil(t_max / step_dt - 1e-9)))
-            roll = Rollout(
-                scene,
-                steps=n_steps,
-                observables={"y": observable},
-                checkpoint=checkpoint,
-                window=window,
-            )
-            rollouts[points] = (roll, np.concatenate([[0.0], roll.times]))
-        return rollouts[points]
-
-    def series(p, points=n_points):
-        roll, _ = rollout_for(points)
-        y0 = jnp.asarray(roll.observe(p, roll.initial_state(p))["y"], dtype)
-        ys = roll(p)["y"].reshape(-1)
-        return jnp.concatenate([y0.reshape(1), ys])
+    t_record = schedule_end(scene.plan, float(target.times[-1])) if replay else 0.0
 
     def to_params(theta):
         p = dict(params0)
@@ -259,30 +280,152 @@ def fit(
             p[n] = jnp.exp(theta[n]) if log_scale[n] else theta[n]
         return p
 
-    def loss_upto(theta, points=n_points):
-        """Relative squared error over the first ``points`` target values."""
-        _, times = rollout_for(points)
-        model = interpolate(times, series(to_params(theta), points), target.times[:points])
-        return jnp.sum((model - data_all[:points]) ** 2) / (len(target.times) * scale)
+    def record(theta) -> StepSchedule:
+        with overflow_as_capacity_error():
+            return record_schedule(scene, to_params(theta), t_record, scene.state.neighbours)
 
-    loss = xla.jit(lambda th: loss_upto(th))
     theta = {n: jnp.asarray(math.log(start[n]) if log_scale[n] else start[n], dtype) for n in names}
-    series_jit = xla.jit(series)
-    model_initial = np.asarray(series_jit(to_params(theta)))
+    schedule = record(theta) if replay else None
+    result = FitResult(names, start, dict(start), target=target)
+    result.time_steps = (
+        f"the scene's own steps ({schedule.describe()}; dt rule: {dt_rule})"
+        if schedule is not None
+        else f"a fixed dt = {step_dt:g}"
+    )
+    model_initial = None
+    last_series = None
+    for round_ in range(1, rounds + 1 if replay else 2):
+        rollouts: dict[int, tuple] = {}
+
+        def rollout_for(points: int, rollouts=rollouts, schedule=schedule):
+            """A rollout just long enough for the first ``points`` target values (cached)."""
+            if points not in rollouts:
+                t_max = float(target.times[points - 1])
+                if schedule is not None:
+                    roll = Rollout(
+                        scene,
+                        schedule=schedule.upto(t_max),
+                        dt_rule=dt_rule,
+                        observables={"y": observable},
+                        checkpoint=checkpoint,
+                        window=window,
+                    )
+                else:
+                    roll = Rollout(
+                        scene,
+                        steps=max(1, int(math.ceil(t_max / step_dt - 1e-9))),
+                        observables={"y": observable},
+                        checkpoint=checkpoint,
+                        window=window,
+                    )
+                t0 = schedule.start if schedule is not None else 0.0
+                rollouts[points] = (roll, np.concatenate([[t0], roll.times]))
+            return rollouts[points]
+
+        def series(p, points=n_points, rollout_for=rollout_for):
+            roll, _ = rollout_for(points)
+            y0 = jnp.asarray(roll.observe(p, roll.initial_state(p))["y"], dtype)
+            ys = roll(p)["y"].reshape(-1)
+            return jnp.concatenate([y0.reshape(1), ys])
+
+        def loss_upto(theta, points=n_points, rollout_for=rollout_for, series=series):
+            """Relative squared error over the first ``points`` target values."""
+            _, times = rollout_for(points)
+            model = interpolate(times, series(to_params(theta), points), target.times[:points])
+            return jnp.sum((model - data_all[:points]) ** 2) / (len(target.times) * scale)
+
+        series_jit = xla.jit(series)
+        last_series = (series_jit, rollout_for(n_points)[1])
+        if model_initial is None:
+            model_initial = np.asarray(series_jit(to_params(theta)))
+        theta = _optimise(
+            optax,
+            result,
+            theta,
+            loss_upto,
+            to_params,
+            optimizer=optimizer,
+            steps=steps - result.iterations,
+            lr=lr,
+            tol=tol,
+            gtol=gtol,
+            progress=progress,
+            step_at=_step_at(schedule, step_dt),
+            round_=round_,
+        )
+        if schedule is None:
+            break
+        again = record(theta)
+        if again.same_steps(schedule, SCHEDULE_RTOL):
+            result.message += "; the fitted values take the same steps"
+            break
+        if round_ == rounds or result.iterations >= steps:
+            result.converged = False
+            result.message += (
+                f"; but the fitted values take other steps than those fitted on "
+                f"({schedule.difference(again)}, after {round_} schedule(s)): give more "
+                "rounds, or differentiate through the dt rule"
+            )
+            break
+        schedule = again
+        result.time_steps = (
+            f"the scene's own steps, recorded {round_ + 1} times (last with the fitted "
+            f"values: {schedule.describe()}; dt rule: {dt_rule})"
+        )
+    final = to_params(theta)
+    result.values = {n: float(np.asarray(final[n])) for n in names}
+    result.schedule = schedule
+    assert last_series is not None  # one round at least ran
+    result.model_times = last_series[1]
+    result.model_initial = model_initial
+    result.model_final = np.asarray(last_series[0](final))
+    result.seconds = time.perf_counter() - started
+    return result
+
+
+def _step_at(schedule: StepSchedule | None, step_dt: float | None):
+    """``step_at(t)``: the number of the step that reaches time ``t`` (error messages)."""
+    if schedule is not None:
+        return lambda t: int(np.searchsorted(schedule.ends, t - 1e-12)) + 1
+    assert step_dt is not None  # a fixed-dt scene has its step
+    return lambda t: int(math.ceil(t / step_dt - 1e-9))
+
+
+def _optimise(
+    optax,
+    result: FitResult,
+    theta,
+    loss_upto,
+    to_params,
+    *,
+    optimizer: str,
+    steps: int,
+    lr: float,
+    tol: float,
+    gtol: float,
+    progress,
+    step_at,
+    round_: int = 1,
+):
+    """Run the optimiser from ``theta`` for at most ``steps`` updates; rows, the stopping
+    reason and the update count go into ``result``. Returns the last ``theta``."""
+    target = cast(Target, result.target)
+    names = result.names
+    loss = xla.jit(lambda th: loss_upto(th))
     if optimizer == "adam":
         opt = optax.adam(lr)
         value_and_grad = xla.jit(jax.value_and_grad(loss))
         adam_update = xla.jit(opt.update)
-    elif optimizer == "lbfgs":
+    else:
         opt = optax.lbfgs()
         value_and_grad = xla.jit(optax.value_and_grad_from_state(loss))
         lbfgs_update = xla.jit(
             lambda g, s, th, v: opt.update(g, s, th, value=v, grad=g, value_fn=loss)
         )
-    else:
-        raise CaseError(f"unknown optimizer '{optimizer}': use adam or lbfgs")
-    opt_state = opt.init(theta)
-    result = FitResult(names, start, dict(start), target=target)
+    # optax's initial L-BFGS state holds weakly typed scalars that its updates make strong:
+    # without this the second iteration would compile the gradient and the update again
+    opt_state = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=x.dtype), opt.init(theta))
+    result.converged, result.message = False, ""
     calm = 0
     previous = None
     for it in range(steps + 1):
@@ -306,7 +449,7 @@ def fit(
                 raise GradientError(
                     f"the gradient with respect to '{name}' is not finite once the loss uses "
                     f"the target point at t = {target.times[k]:.6g} (step "
-                    f"{int(math.ceil(target.times[k] / step_dt))}); the rollout is probably "
+                    f"{step_at(target.times[k])}); the rollout is probably "
                     "chaotic or unstable there: try a windowed loss (--window STEPS), a "
                     "shorter target, or a smaller learning rate"
                 )
@@ -314,7 +457,13 @@ def fit(
                 f"the loss is not finite at {current}: the rollout diverges "
                 "for these values; start closer or lower the learning rate"
             )
-        row = {"iteration": it, "loss": value, "grad_norm": grad_norm, "params": current}
+        row = {
+            "iteration": result.iterations,
+            "loss": value,
+            "grad_norm": grad_norm,
+            "params": current,
+            "round": round_,  # which recorded schedule (1 with a fixed dt)
+        }
         result.history.append(row)
         if progress is not None:
             progress(row)
@@ -331,17 +480,12 @@ def fit(
             calm = 0
         previous = value
         if it == steps:
-            result.message = f"stopped after {steps} iterations"
+            result.message = f"stopped after {result.iterations} iterations"
             break
         if optimizer == "lbfgs":
             updates, opt_state = lbfgs_update(grads, opt_state, theta, value)
         else:
             updates, opt_state = adam_update(grads, opt_state, theta)
         theta = optax.apply_updates(theta, updates)
-    final = to_params(theta)
-    result.values = {n: float(np.asarray(final[n])) for n in names}
-    result.model_times = rollout_for(len(target.times))[1]
-    result.model_initial = model_initial
-    result.model_final = np.asarray(series_jit(final))
-    result.seconds = time.perf_counter() - started
-    return result
+        result.iterations += 1
+    return theta

@@ -101,6 +101,9 @@ class FrameResult:
     overflow: bool
     records: list[np.ndarray]  # per output: rows (time, data...) written during the frame
     steps: int
+    # with record_steps (variable dt): (dt of each step, time after it, what the dt
+    # equations chose in it: (steps, J)), host arrays; see nauticle_jax.schedule
+    step_log: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 class Recorder:
@@ -213,6 +216,8 @@ class FrameRunner:
         self.on_overflow = on_overflow
         self._fixed = xla.jit(self._frame_fixed)
         self._variable = xla.jit(self._frame_variable)
+        self._variable_logged = xla.jit(self._frame_variable_logged)
+        self.log_rows = 0  # steps the logged variable frame has room for (grows as needed)
 
     # --- traced frame functions ------------------------------------------------------------
     def prepare(self, params, state: State) -> Frame:
@@ -224,12 +229,16 @@ class FrameRunner:
         presets = prog.pair_presets(params, state, frozen, consts)
         return Frame(state, frozen, consts, presets)
 
-    def stepper(self, params, frame: Frame, differentiable: bool = False):
-        """``step(state, dt, write_case) -> state``: one step of the frame (traced)."""
+    def stepper(self, params, frame: Frame, differentiable: bool = False, with_rule=False):
+        """``step(state, dt, write_case) -> state``: one step of the frame (traced).
+
+        ``with_rule``: ``step(state, dt, write_case, rule_values=None) -> (state, rule)``
+        with what the ``dt`` equations chose (:meth:`Program.step_with_rule`).
+        """
         prog = self.program
 
-        def step(state, dt, write_case=None):
-            return prog.step(
+        def step(state, dt, write_case=None, rule_values=None):
+            out = prog.step_with_rule(
                 params,
                 state,
                 dt,
@@ -238,9 +247,16 @@ class FrameRunner:
                 constants=frame.constants,
                 presets=frame.presets,
                 differentiable=differentiable,
+                rule_values=rule_values,
             )
+            return out if with_rule else out[0]
 
         return step
+
+    def restart(self, state: State, frame: Frame) -> State:
+        """A later frame's start within one traced loop: what :meth:`prepare` does to the
+        state (the neighbour list rebuilt when particles move; ``frame`` from the first)."""
+        return self._frame_start(state, frame.frozen)
 
     def overflow(self, state: State) -> tuple:
         """(neighbour list overflowed, most particle slots a step needed or None) (traced)."""
@@ -282,35 +298,57 @@ class FrameRunner:
         return state, bufs, all_finite(prog, state), self._overflow(state)
 
     def _frame_variable(self, params, state, t_end, rows_hint):
+        return self._frame_variable_logged(params, state, t_end, rows_hint, None)[:4]
+
+    def _frame_variable_logged(self, params, state, t_end, rows_hint, log_hint):
+        """The variable-dt frame; with ``log_hint`` (an array of as many rows as steps to
+        log) also every step's length, end time and dt-rule values (the 5th result)."""
         prog = self.program
         frame, bufs = self._setup(params, state, rows_hint.shape[0])
-        state, frozen, step = frame.state, frame.frozen, self.stepper(params, frame)
+        logging = log_hint is not None
+        state, frozen = frame.state, frame.frozen
+        step = self.stepper(params, frame, with_rule=True)
         t_end = jnp.asarray(t_end, prog.dtype)
+        log: tuple = ()
+        if logging:
+            n, j = log_hint.shape[0], prog.dt_equations
+            log = (
+                jnp.zeros((n,), prog.dtype),
+                jnp.zeros((n,), prog.dtype),
+                jnp.zeros((n, j), prog.dtype),
+            )
 
         def cond(carry):
-            _, _, done, count = carry
+            _, _, done, count, _ = carry
             return (~done) & (count < MAX_STEPS_PER_FRAME)
 
         def body(carry):
-            state, bufs, _, count = carry
+            state, bufs, _, count, log = carry
             dt_cur = state.variables["dt"]
             to_next = t_end - state.time
             printing = dt_cur >= to_next - dt_cur / 1e4
             dt_use = jnp.where(printing, to_next, dt_cur)
             wc = printing.astype(prog.dtype)
-            new = step(state, dt_use, wc)
+            new, rule = step(state, dt_use, wc)
             new = new.replace(time=jnp.where(printing, t_end, new.time))
             bufs = self.recorder.record(bufs, params, new, frozen, wc)
+            if logging:
+                at = jnp.minimum(count, log[0].shape[0] - 1)
+                log = (
+                    log[0].at[at].set(dt_use),
+                    log[1].at[at].set(new.time),
+                    log[2].at[at].set(rule),
+                )
             stuck = ~(dt_use > 0)
-            return new, bufs, printing | stuck, count + 1
+            return new, bufs, printing | stuck, count + 1, log
 
-        state, bufs, _, count = jax.lax.while_loop(
-            cond, body, (state, bufs, jnp.asarray(False), jnp.zeros((), jnp.int32))
+        state, bufs, _, count, log = jax.lax.while_loop(
+            cond, body, (state, bufs, jnp.asarray(False), jnp.zeros((), jnp.int32), log)
         )
         landed = jnp.abs(state.time - t_end) <= 0
         ok = all_finite(prog, state) & landed
         state = state.replace(substeps=jnp.zeros((), jnp.int32))
-        return state, bufs, ok, self._overflow(state)
+        return state, bufs, ok, self._overflow(state), (log, count)
 
     def _frame_start(self, state: State, frozen) -> State:
         if self.program.interactions is None:
@@ -323,8 +361,15 @@ class FrameRunner:
         return self.program.interactions.overflowed(state)
 
     # --- host side --------------------------------------------------------------------------
-    def run_frame(self, params, state: State, t_start: float, t_end: float) -> FrameResult:
-        """Advance ``state`` from t_start to t_end (host floats) in one jitted call."""
+    def run_frame(
+        self, params, state: State, t_start: float, t_end: float, record_steps: bool = False
+    ) -> FrameResult:
+        """Advance ``state`` from t_start to t_end (host floats) in one jitted call.
+
+        ``record_steps`` (variable dt only) also returns every step's length, end time and
+        dt-rule values as ``FrameResult.step_log`` (the same steps: one more carry).
+        """
+        step_log: tuple | None = None
         if self.plan.dt_mode == "fixed":
             assert self.plan.dt is not None  # a fixed-dt plan always has its step
             dts = fixed_steps(t_start, t_end, self.plan.dt)
@@ -342,18 +387,33 @@ class FrameRunner:
             steps = n
         else:
             out = None
+            if record_steps and not self.log_rows:
+                dt0 = float(state.variables["dt"])
+                guess = (t_end - t_start) / dt0 if dt0 > 0 else 0.0
+                self.log_rows = int(min(max(2 * guess + 16, 64), MAX_STEPS_PER_FRAME))
             while True:
-                out = self._variable(params, state, t_end, jnp.zeros(self.rows))
+                taken = 0
+                if record_steps:
+                    *first, (log, count) = self._variable_logged(
+                        params, state, t_end, jnp.zeros(self.rows), jnp.zeros(self.log_rows)
+                    )
+                    out, taken = tuple(first), int(count)
+                else:
+                    out = self._variable(params, state, t_end, jnp.zeros(self.rows))
                 counts = [int(c) for _, c in out[1]]
-                if all(c <= self.rows for c in counts):
+                if all(c <= self.rows for c in counts) and taken <= self.log_rows:
                     break
-                self.rows = max(counts) * 2  # output buffer too small: redo with more rows
+                if any(c > self.rows for c in counts):  # output buffer too small: redo
+                    self.rows = max(counts) * 2
+                self.log_rows = max(self.log_rows, 2 * taken)  # so may be the step log
             steps = int(out[0].step - state.step)
+            if record_steps:
+                step_log = tuple(np.asarray(x)[:steps] for x in log)
         new_state, bufs, finite, overflow = out
         if self.on_overflow == "raise":
             self.check(new_state, "a run")
         records = [np.asarray(buf)[: int(count)] for buf, count in bufs]
-        return FrameResult(new_state, bool(finite), bool(overflow), records, steps)
+        return FrameResult(new_state, bool(finite), bool(overflow), records, steps, step_log)
 
     def check(self, state: State, who: str, advice: str = "raise domain.skin") -> None:
         """Host side: raise if ``state``'s frame overflowed (see :func:`check_capacity`)."""

@@ -28,6 +28,7 @@ from .context import SceneContext, builtin_symbols
 from .errors import CaseError
 from .plan import (
     EmitterPlan,
+    EquationPlan,
     IntegratePlan,
     IteratePlan,
     MergerPlan,
@@ -424,6 +425,33 @@ class Program:
         ``differentiable`` runs iterate blocks as a fixed-length masked scan (reverse mode
         goes through it) instead of a while loop.
         """
+        return self.equations_with_rule(
+            params, state, frozen, write_case, constants, presets, differentiable
+        )[0]
+
+    @property
+    def dt_equations(self) -> int:
+        """How many equations assign ``dt`` (the scene's time-step rule; 0 with a fixed dt)."""
+        return sum(isinstance(b, EquationPlan) and b.lhs == "dt" for b in self.plan.schedule)
+
+    def equations_with_rule(
+        self,
+        params,
+        state: State,
+        frozen=None,
+        write_case=None,
+        constants=None,
+        presets=None,
+        differentiable: bool = False,
+        rule_values=None,
+    ) -> tuple[State, jax.Array]:
+        """:meth:`equations`, and the value ``dt`` had after each of the scene's ``dt``
+        equations (a ``(dt_equations,)`` array: what the time-step rule chose this step).
+
+        With ``rule_values`` (such an array, recorded by an earlier run) the ``dt``
+        equations are not evaluated: the j-th one sets ``dt`` to ``rule_values[j]``, so a
+        replay of recorded steps holds the rule fixed (:mod:`nauticle_jax.schedule`).
+        """
         self.trace_count += 1
         plan = self.plan
         key = step_key = None
@@ -439,6 +467,7 @@ class Program:
             presets=presets,
         )
         fields = ctx.fields
+        rule: list[jax.Array] = []
         for block in plan.schedule:
             if isinstance(block, SinkPlan):
                 population.sink(self, ctx, block)
@@ -452,12 +481,17 @@ class Program:
                 self._integrate(ctx, block)
             elif isinstance(block, IteratePlan):
                 self._iterate(ctx, block, differentiable)
+            elif isinstance(block, EquationPlan) and block.lhs == "dt" and rule_values is not None:
+                value = jnp.asarray(rule_values, self.dtype)[len(rule)]
+                self._assign(ctx, "dt", block.target, value)
             else:
                 self._solve(ctx, (block,))
+            if isinstance(block, EquationPlan) and block.lhs == "dt":
+                rule.append(ctx.variables["dt"])
         nbrs = state.neighbours
         if self.interactions is not None:
             nbrs = self.interactions.finish(ctx.interactions)
-        return state.replace(
+        new = state.replace(
             fields={k: fields[k] for k in state.fields},
             variables=ctx.variables,
             history=ctx.history,
@@ -466,6 +500,8 @@ class Program:
             neighbours=nbrs,
             counters=ctx.counters,
         )
+        values = jnp.stack(rule) if rule else jnp.zeros((0,), self.dtype)
+        return new, values
 
     def set_alive(self, ctx, alive) -> None:
         """Population blocks changed the alive mask: update the context and the neighbours."""
@@ -712,11 +748,29 @@ class Program:
         step of a frame this way): unless the equations assign ``dt``, the state's ``dt`` is
         restored afterwards, as in the original.
         """
+        return self.step_with_rule(
+            params, state, dt, write_case, frozen, constants, presets, differentiable
+        )[0]
+
+    def step_with_rule(
+        self,
+        params,
+        state: State,
+        dt=None,
+        write_case=None,
+        frozen=None,
+        constants=None,
+        presets=None,
+        differentiable: bool = False,
+        rule_values=None,
+    ) -> tuple[State, jax.Array]:
+        """:meth:`step`, and what the time-step rule chose (see :meth:`equations_with_rule`,
+        which also says what ``rule_values`` does)."""
         dt_cur = state.variables["dt"]
         dt_use = dt_cur if dt is None else jnp.asarray(dt, self.dtype)
         wc = jnp.zeros((), self.dtype) if write_case is None else write_case
         state = state.replace(variables={**state.variables, "dt": dt_use})
-        new = self.equations(
+        new, rule = self.equations_with_rule(
             params,
             state,
             frozen=frozen,
@@ -724,6 +778,7 @@ class Program:
             constants=constants,
             presets=presets,
             differentiable=differentiable,
+            rule_values=rule_values,
         )
         dt_after = new.variables["dt"]
         if self.plan.dt_mode == "fixed":
@@ -732,9 +787,10 @@ class Program:
             dt_after = (
                 jnp.where(dt_after == dt_use, dt_cur, dt_after) if dt is not None else dt_after
             )
-        return new.replace(
+        new = new.replace(
             variables={**new.variables, "dt": dt_after},
             time=state.time + dt_use,
             step=state.step + 1,
             substeps=state.substeps + 1,
         )
+        return new, rule

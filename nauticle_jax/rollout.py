@@ -6,9 +6,15 @@
 
 A rollout is a ``lax.scan`` of a fixed number of steps, so ``jax.grad`` and
 ``jax.value_and_grad`` work through it (the neighbour list is integer data: gradients flow
-through the pair geometry, not through the list). Scenes whose equations assign ``dt``
-are differentiated in their *fixed-dt form* (:func:`fixed_dt_form`): the ``dt`` equation
-is dropped and every step has the given length.
+through the pair geometry, not through the list). A scene whose equations assign ``dt``
+replays its own steps: a run to ``t_end`` records them first, and the scan takes them as
+a fixed schedule, the ``dt`` rule held fixed or differentiated (:mod:`nauticle_jax.schedule`):
+
+>>> roll = Rollout(tgv, t_end=0.1, observables={"E": "fsum(mass*transpose(v)*v)/2/E0"})
+>>> roll.schedule.describe()        # '321 steps in 2 frame(s) to t = 0.1, dt 0.0001 to ...'
+
+Given ``dt=``, a scene runs in its *fixed-dt form* instead (:func:`fixed_dt_form`): the
+``dt`` equation is dropped and every step has that length.
 
 ``checkpoint="step"`` (the default) wraps every step in ``jax.checkpoint`` and
 ``checkpoint="record"`` every block of ``every`` steps: reverse mode then stores one state
@@ -46,6 +52,7 @@ from sfl import Expression, parse
 from . import xla
 from .errors import CapacityError, GradientError
 from .frames import NEIGHBOURS_MESSAGE, FrameRunner, check_capacity
+from .schedule import DT_RULES, HOLD, StepSchedule, hold_start, record_schedule, replay_step
 
 SLOTS_MESSAGE = "the particle slots ran out"
 ADVICE = "give it more room with Rollout(..., neighbour_capacity=K) or a larger domain.skin"
@@ -93,8 +100,12 @@ class Rollout:
     """A pure function ``params -> {observable: (records, *shape)}`` of a scene (see module doc).
 
     ``steps`` (or ``t_end``) fixes the number of steps; observables are recorded every
-    ``every`` steps, at ``self.times``. The scene must have a fixed ``dt`` unless ``dt`` is
-    given (then its fixed-dt form is used).
+    ``every`` steps, at ``self.times``. A scene whose equations assign ``dt`` replays its
+    own steps (``self.schedule``: recorded now by a run to ``t_end`` with ``record_params``,
+    default the scene's, or given as ``schedule=``; ``steps`` then keeps the first steps
+    only) with its ``dt`` rule held fixed (``dt_rule="hold"``) or differentiated
+    (``"differentiate"``; :mod:`nauticle_jax.schedule`). Given ``dt``, any scene runs in
+    its fixed-dt form instead.
     """
 
     def __init__(
@@ -109,38 +120,33 @@ class Rollout:
         window: int | None = None,
         dt: float | None = None,
         neighbour_capacity: int | None = None,
+        schedule: StepSchedule | None = None,
+        dt_rule: str = HOLD,
+        record_params: dict[str, Any] | None = None,
     ):
-        if scene.plan.dt_mode == "variable":
-            if dt is None:
-                who = ", ".join(e.name for e in scene.plan.equations if e.lhs == "dt")
-                raise GradientError(
-                    f"this scene has a variable time step (equation {who} assigns dt): its "
-                    "frames are while-loops, which reverse-mode differentiation cannot go "
-                    "through. Use the fixed-dt form: pass dt=... (nauticle fit --dt ...); "
-                    "the dt equation is then dropped and every step has that length"
-                )
-            scene = fixed_dt_form(scene, dt)
-        elif dt is not None and dt != scene.plan.dt:
+        replay = scene.plan.dt_mode == "variable" and dt is None
+        if not replay and schedule is not None:
+            raise ValueError(
+                "schedule= is for scenes whose equations assign dt, without dt= "
+                "(a fixed step has no schedule to replay)"
+            )
+        if replay and dt_rule not in DT_RULES:
+            raise ValueError(f"dt_rule is one of {DT_RULES}, not {dt_rule!r}")
+        if replay and schedule is None and t_end is None:
+            who = ", ".join(e.name for e in scene.plan.equations if e.lhs == "dt")
+            raise GradientError(
+                f"this scene has a variable time step (equation {who} assigns dt): a "
+                "rollout replays the steps a run takes, so give t_end=... (the run to "
+                "t_end is recorded first) or schedule=...; or pass dt=... for the "
+                "fixed-dt form (the dt equation dropped, every step that long)"
+            )
+        if dt is not None and (scene.plan.dt_mode == "variable" or dt != scene.plan.dt):
             scene = fixed_dt_form(scene, dt)
         if checkpoint not in (None, "step", "record"):
             raise ValueError("checkpoint is None, 'step' or 'record'")
+        if every < 1:
+            raise ValueError(f"every must be at least 1, not {every}")
         self.scene = scene
-        self.dt = float(scene.plan.dt)
-        if steps is None:
-            if t_end is None:
-                raise ValueError("give steps or t_end")
-            steps = int(round(t_end / self.dt))
-        if every < 1 or steps % every:
-            raise ValueError(f"steps ({steps}) must be a multiple of every ({every})")
-        self.steps, self.every = int(steps), int(every)
-        self.records = self.steps // self.every
-        self.checkpoint, self.window = checkpoint, window
-        if observables is None:
-            observables = [v.name for v in scene.plan.variables if v.written and v.name != "dt"]
-        if not isinstance(observables, dict):
-            observables = {o: o for o in observables}
-        self.observables: dict[str, Expression] = {k: parse(v) for k, v in observables.items()}
-        self.times = self.dt * self.every * np.arange(1, self.records + 1)
         self.neighbours = scene.state.neighbours
         if neighbour_capacity is not None and self.neighbours is not None:
             from . import neighbours as nb
@@ -157,6 +163,38 @@ class Rollout:
                 nl.ghost_capacity,
                 nl.cell_capacity,
             )
+        self.schedule: StepSchedule | None = None
+        self.dt_rule = dt_rule
+        self.dt: float | None = None
+        if replay:
+            if schedule is None:
+                schedule = record_schedule(scene, record_params, t_end, self.neighbours)
+            elif t_end is not None:
+                schedule = schedule.upto(t_end)
+            if steps is not None:
+                schedule = schedule.first(steps)
+            self.schedule = schedule
+            self.steps, self.every = schedule.steps, int(every)
+            self._xs, self._pad = schedule.inputs(self.every, scene.program.dtype)
+            self.records = (self.steps + self._pad) // self.every
+            self.times = schedule.record_times(self.every)
+        else:
+            self.dt = float(scene.plan.dt)
+            if steps is None:
+                if t_end is None:
+                    raise ValueError("give steps or t_end")
+                steps = int(round(t_end / self.dt))
+            if steps % every:
+                raise ValueError(f"steps ({steps}) must be a multiple of every ({every})")
+            self.steps, self.every = int(steps), int(every)
+            self.records = self.steps // self.every
+            self.times = self.dt * self.every * np.arange(1, self.records + 1)
+        self.checkpoint, self.window = checkpoint, window
+        if observables is None:
+            observables = [v.name for v in scene.plan.variables if v.written and v.name != "dt"]
+        if not isinstance(observables, dict):
+            observables = {o: o for o in observables}
+        self.observables: dict[str, Expression] = {k: parse(v) for k, v in observables.items()}
         self.frames = FrameRunner(scene.program, on_overflow="raise")
         self._fn = xla.jit(self._run)
 
@@ -175,36 +213,55 @@ class Rollout:
         prog = self.scene.program
         state = self.initial_state(params) if state is None else state
         frame = self.frames.prepare(params, state)
-        state, step = frame.state, self.frames.stepper(params, frame, differentiable=True)
-        dt = jnp.asarray(self.dt, prog.dtype)
+        state = frame.state
+        xs = None  # per-step inputs (records, every, ...): the replayed schedule
+        if self.schedule is None:
+            step = self.frames.stepper(params, frame, differentiable=True)
+            dt = jnp.asarray(self.dt, prog.dtype)
 
-        def one_step(s, _):
-            return step(s, dt), None
+            def one_step(s, _):
+                return step(s, dt), None
+
+        else:
+            state, xs = hold_start(state, self.dt_rule), self._xs
+            replay = replay_step(self.frames, params, frame, self.dt_rule, self._pad > 0)
+
+            def one_step(s, x):
+                return replay(s, x), None
 
         if self.checkpoint == "step":
             one_step = jax.checkpoint(one_step)
 
-        def block(s, _):
-            s, _ = jax.lax.scan(one_step, s, None, length=self.every)
+        def block(s, x):
+            s, _ = jax.lax.scan(one_step, s, x, length=self.every)
             return s, self.observe(params, s)
 
         if self.checkpoint == "record":
             block = jax.checkpoint(block)
 
+        def part(a, b, shape=None):
+            if xs is None:
+                return None
+            return jax.tree_util.tree_map(
+                lambda v: v[a:b] if shape is None else v[a:b].reshape(shape + v.shape[1:]), xs
+            )
+
         if self.window:
 
-            def windowed(s, _):
+            def windowed(s, x):
                 s = _float_leaves_stop(s)
-                return jax.lax.scan(block, s, None, length=self.window)
+                return jax.lax.scan(block, s, x, length=self.window)
 
             n_windows, rest = divmod(self.records, self.window)
-            state, ys = jax.lax.scan(windowed, state, None, length=n_windows)
+            head = part(0, n_windows * self.window, (n_windows, self.window))
+            state, ys = jax.lax.scan(windowed, state, head, length=n_windows)
             ys = jax.tree_util.tree_map(lambda y: y.reshape((-1,) + y.shape[2:]), ys)
             if rest:
-                state, tail = jax.lax.scan(block, _float_leaves_stop(state), None, length=rest)
-                ys = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), ys, tail)
+                tail = part(n_windows * self.window, self.records)
+                state, more = jax.lax.scan(block, _float_leaves_stop(state), tail, length=rest)
+                ys = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), ys, more)
         else:
-            state, ys = jax.lax.scan(block, state, None, length=self.records)
+            state, ys = jax.lax.scan(block, state, xs, length=self.records)
         # every evaluation checks the particle slots and the neighbour list (module doc)
         neighbours, needed = self.frames.overflow(state)
         nl = state.neighbours

@@ -20,12 +20,14 @@
 # starting from nu = 0.01. Because the target comes from the same model, the fit must find
 # nu = 0.005 up to the optimiser's tolerance; asserted: within 1 %.
 #
-# The scene chooses its time step from an equation (`dt = 0.2*min(...)`), and a variable
-# step is a while-loop that reverse-mode differentiation cannot go through. Both the target
-# rollout and the fit therefore use the scene's *fixed-dt form* with dt = 5e-4 (the `dt`
-# equation is dropped). The scene's own rule is limited by 0.2 h/c: 3.1e-4 at L/dx = 50 and
-# 8.3e-4 at L/dx = 20; 5e-4 (acoustic Courant number c dt/h = 0.32 at L/dx = 50) stays
-# stable over the short records used here.
+# The scene chooses its time step from an equation (`dt = 0.2*min(...)`). Here both the
+# target rollout and the fit use the scene's *fixed-dt form* with dt = 5e-4 (`dt=`: the
+# `dt` equation is dropped), so target and model take the same steps and the fit must
+# find nu exactly. (Without `dt=`, `nj.Rollout` and `nj.fit` replay the scene's own steps,
+# recorded by a run: what a fit to a run's own `energy.txt` or to a measurement needs,
+# README "Gradients and fitting".) The scene's own rule is limited by 0.2 h/c: 3.1e-4 at
+# L/dx = 50 and 8.3e-4 at L/dx = 20; 5e-4 (acoustic Courant number c dt/h = 0.32 at
+# L/dx = 50) stays stable over the short records used here.
 #
 # Full size: L/dx = 50 (2500 particles), 200 steps (t = 0.1), E/E0 sampled every 10 steps;
 # it takes ~2.5 minutes on two CPU cores. `NAUTICLE_NOTEBOOK_QUICK=1` (used by the test

@@ -189,7 +189,8 @@ print("nu recovered within 1 %")
 # ```
 #
 # It prints one line per iteration and writes `fit.json`, `fit_history.csv` and `fit.png`
-# into the `-o` folder (the same files as `result.save(...)` above). The command line has
-# `--tol` but no `--gtol`, so on the noisy full-size file it stops by the relative-loss-change
-# rule instead, a few (slow) stalled iterations later than the notebook's `gtol = 1e-8`;
-# `--tol 1e-5` or a smaller `--steps` shortens that tail.
+# into the `-o` folder (the same files as `result.save(...)` above). Add `--gtol 1e-8` to
+# stop where the notebook does: with the default `--gtol 1e-10` it stops on the noisy
+# full-size file by the relative-loss-change rule instead, a few (slow) stalled iterations
+# later. `--dt 5e-4` matters here: the "measurement" was made with that fixed step; without
+# it the fit would replay the scene's own steps (about 3.1e-4), whose E/E0 differs.
