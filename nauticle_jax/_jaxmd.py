@@ -2,9 +2,10 @@
 
 Everything :mod:`nauticle_jax.neighbours` needs from jax-md goes through the functions here,
 so the rest of the engine depends neither on jax-md's private helpers nor on the field order
-of its ``NeighborList``. Supported: jax-md :data:`SUPPORTED` (verified against 0.2.29, the
-first release whose update with ``dr_threshold = 0`` always rebuilds and whose cell hash wraps
-indices into the grid; the structures are checked at import, see :func:`_check`).
+of its ``NeighborList``: only its cell list is used (binning, capacity, overflow), the
+candidate search and compaction are ours. Supported: jax-md :data:`SUPPORTED` (verified
+against 0.2.29, the first release whose cell hash wraps indices into the grid; the
+structures are checked at import, see :func:`_check`).
 
 ``import jax_md`` imports every jax-md subsystem (rigid bodies, neural networks, energies),
 which takes about 7 s on this machine; the engine needs only ``partition`` and ``space``
@@ -32,25 +33,9 @@ SUPPORTED = ">=0.2.29,<0.3"
 _HELPERS = (
     "_cell_dimensions",
     "_compute_hash_constants",
+    "_neighboring_cells_arr",
     "cell_list",
-    "neighbor_list",
     "CellList",
-    "NeighborList",
-    "NeighborListFormat",
-    "PartitionError",
-)
-_NEIGHBOR_LIST_FIELDS = frozenset(
-    {
-        "idx",
-        "reference_position",
-        "error",
-        "cell_list_capacity",
-        "max_occupancy",
-        "format",
-        "cell_size",
-        "cell_list_fn",
-        "update_fn",
-    }
 )
 
 
@@ -83,25 +68,13 @@ def _field_names(cls) -> frozenset[str]:
 def _check(partition) -> None:
     """Raise ImportError unless ``partition`` offers what this adaptor uses.
 
-    Checks the private helpers and classes exist, ``NeighborList`` has exactly the fields
-    :func:`dense_neighbours` fills in, ``PartitionError`` is the single ``code`` field,
-    ``NeighborListFormat.Dense`` exists, and ``CellList`` has ``particle_cell_id`` (added in
-    0.2.29 together with the always-rebuild update and the wrapped cell hash this module
-    relies on; older releases would silently give different lists).
+    Checks the private helpers exist and ``CellList`` has ``particle_cell_id`` (added in
+    0.2.29 together with the wrapped cell hash this module relies on; older releases would
+    silently give different lists).
     """
     missing = [f"partition.{name}" for name in _HELPERS if not hasattr(partition, name)]
-    if not missing:
-        fields = _field_names(partition.NeighborList)
-        if fields != _NEIGHBOR_LIST_FIELDS:
-            missing.append(
-                f"NeighborList fields {sorted(_NEIGHBOR_LIST_FIELDS)} (has {sorted(fields)})"
-            )
-        if _field_names(partition.PartitionError) != {"code"}:
-            missing.append("PartitionError(code)")
-        if "particle_cell_id" not in _field_names(partition.CellList):
-            missing.append("CellList.particle_cell_id")
-        if not hasattr(partition.NeighborListFormat, "Dense"):
-            missing.append("NeighborListFormat.Dense")
+    if not missing and "particle_cell_id" not in _field_names(partition.CellList):
+        missing.append("CellList.particle_cell_id")
     if missing:
         raise ImportError(
             f"nauticle-jax supports jax-md {SUPPORTED}; the installed jax-md "
@@ -174,9 +147,10 @@ def dense_neighbours(
 
     With a cell list, jax-md's ``cell_list`` bins the points and :func:`_cell_neighbours`
     picks and compacts the candidates (the lists jax-md's ``neighbor_list`` gives, about 10 %
-    faster); all-pairs candidates go through jax-md's update path with ``dr_threshold = 0``
-    (always a full rebuild) on a template list holding the capacities. Nothing is sized from
-    the data here.
+    faster); without one every point is a candidate, compacted the same way (the lists of
+    jax-md's all-pairs ``neighbor_list``, whose prune scatters int64 indices into an int32
+    list under x64: a FutureWarning that later JAX releases make an error). Nothing is sized
+    from the data here.
 
     Args:
         points: ``(M, D)`` positions in jax-md's frame (``0 <= x < box`` on periodic axes),
@@ -207,32 +181,9 @@ def dense_neighbours(
             cell_capacity=cell_capacity,
             max_occupancy=max_occupancy,
         )
-    p = _partition
-    box32 = np.asarray(box, np.float32)
-    dense = p.NeighborListFormat.Dense
-    fns = p.neighbor_list(
-        displacement,
-        box32,
-        r_cutoff=cutoff,
-        dr_threshold=0.0,
-        capacity_multiplier=capacity_multiplier,
-        mask_self=True,
-        custom_mask_function=mask_function,
-        format=dense,
-    )
-    template = p.NeighborList(
-        idx=jnp.zeros((points.shape[0], max_occupancy), jnp.int32),  # unused by the rebuild
-        reference_position=points,  # unused: dr_threshold = 0 always rebuilds
-        error=p.PartitionError(code=jnp.zeros((), jnp.uint8)),
-        cell_list_capacity=None,
-        max_occupancy=max_occupancy,
-        format=dense,
-        cell_size=cutoff,
-        cell_list_fn=None,
-        update_fn=None,
-    )
-    nbrs = fns.update(points, template)
-    return nbrs.idx, nbrs.did_buffer_overflow != 0
+    m = points.shape[0]
+    cand = jnp.broadcast_to(jnp.arange(m, dtype=jnp.int32)[None, :], (m, m))
+    return _compact(points, cand, displacement, cutoff, mask_function, max_occupancy)
 
 
 def _cell_neighbours(
@@ -271,6 +222,16 @@ def _cell_neighbours(
     mult = np.cumprod((1,) + tuple(buf_shape[::-1][:-1])).astype(np.int32)
     flat = jnp.sum(cells * jnp.asarray(mult), axis=2)  # (M, 3^D)
     cand = ids[flat].reshape(m, -1)  # (M, C)
+    idx, overflow = _compact(points, cand, displacement, cutoff, mask_function, max_occupancy)
+    return idx, overflow | cl.did_buffer_overflow
+
+
+def _compact(points, cand, displacement, cutoff, mask_function, k):
+    """Keep the candidates ``cand`` ``(M, C)`` (indices into ``points``, sentinel ``M``) that
+    are closer than ``cutoff``, not the point itself and allowed by ``mask_function``, and
+    compact each row's kept entries, in candidate order, into ``(M, k)`` (sentinel ``M``);
+    also whether some row kept more than ``k``."""
+    m = points.shape[0]
     extended = jnp.concatenate([points, points[:1]])  # the sentinel row is never kept
     dr = jax.vmap(jax.vmap(displacement, (None, 0)))(points, extended[cand])
     d2 = jnp.sum(dr * dr, axis=-1)
@@ -280,9 +241,7 @@ def _cell_neighbours(
         cand = mask_function(cand)  # sentinel M where rejected
     keep = cand < m
     rank = jnp.cumsum(keep, axis=1, dtype=jnp.int32)  # 1-based column of each kept entry
-    k = max_occupancy
     target = jnp.where(keep & (rank <= k), rows * k + rank - 1, m * k)
     idx = jnp.full((m * k,), m, jnp.int32)
     idx = idx.at[target.reshape(-1)].set(cand.reshape(-1), mode="drop").reshape(m, k)
-    overflow = cl.did_buffer_overflow | (jnp.max(rank[:, -1], initial=0) > k)
-    return idx, overflow
+    return idx, jnp.max(rank[:, -1], initial=0) > k

@@ -1,8 +1,9 @@
 """Fixed-capacity neighbour lists with periodic, mirror (symmetric) and open (cutoff) boundaries.
 
-Built on jax-md ``partition.neighbor_list`` in ``Dense`` format. The point set handed to jax-md is
-the *extended set*: the ``N`` real particles followed by ``G`` ghost slots (mirror images of real
-particles near symmetric walls), so that ghosts are found by the same cell list as real particles.
+Built on jax-md's cell list, in jax-md's ``Dense`` neighbour format. The point set handed to
+jax-md is the *extended set*: the ``N`` real particles followed by ``G`` ghost slots (mirror
+images of real particles near symmetric walls), so that ghosts are found by the same cell list
+as real particles.
 
 Index space (used by :attr:`NeighbourList.idx` and :func:`extended_positions`)::
 
@@ -41,12 +42,12 @@ Implementation notes:
 * The candidate distance handed to jax-md is ``(radius + skin) * (1 + 1e-4)`` so that float32
   rounding in cell hashing can never lose a pair; the list may therefore hold a few candidates
   slightly beyond ``radius + skin`` (operators test ``dist < h_ij`` themselves).
-* Every build (in :func:`allocate` too) goes through jax-md's fixed-capacity update path with
-  ``dr_threshold = 0``: the skin test is ours because it must also rebuild the ghosts, and the
-  custom mask closes over the current dead/unused masks, so the jax-md ``NeighborList`` is a
-  template rebuilt inside each trace and not stored in :class:`NeighbourList` (its static
-  function fields would change the pytree structure under ``lax.scan``). All contact with
-  jax-md (that template, its cell grid and hash) is in :mod:`nauticle_jax._jaxmd`.
+* Every build (in :func:`allocate` too) is a full fixed-capacity build
+  (:func:`nauticle_jax._jaxmd.dense_neighbours`): the skin test is ours because it must also
+  rebuild the ghosts, and the mask closes over the current dead/unused masks, so nothing of
+  jax-md is stored in :class:`NeighbourList` (static function fields would change the pytree
+  structure under ``lax.scan``). All contact with jax-md (its cell grid and hash) is in
+  :mod:`nauticle_jax._jaxmd`.
 * Rows are computed for ghost slots too (jax-md works on the whole point set) but emptied by the
   mask, so they cost time, never columns.
 """
@@ -462,9 +463,9 @@ def allocate(spec: NeighbourSpec, r, alive=None) -> NeighbourList:
         occupancy)`` (capped at the number of candidates). ``did_overflow`` is False.
 
     Two jitted passes (each compiled once per spec and shapes) measure the ghosts and the cell
-    occupancy, then build the list with jax-md's ``neighbor_list`` update path at a column
+    occupancy, then build the list (:func:`nauticle_jax._jaxmd.dense_neighbours`) at a column
     capacity that cannot overflow and measure the row occupancy; ``idx`` is then cut to ``K``
-    columns (jax-md compacts valid entries first). That temporary build holds
+    columns (valid entries come first in a row). That temporary build holds
     ``N x 3^D x cell capacity`` indices (``D`` = 2 or 3).
     """
     r = lax.stop_gradient(_check_positions(spec, r))

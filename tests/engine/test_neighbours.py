@@ -14,6 +14,7 @@ import itertools
 import pathlib
 import tomllib
 import types
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -660,3 +661,59 @@ def test_cell_compaction_gives_jaxmds_own_lists_in_its_order(dim):
         np.testing.assert_array_equal(np.asarray(idx), np.asarray(expected.idx))
         assert bool(overflow) == bool(expected.did_buffer_overflow)
     assert bool(overflow)  # the second K is one short
+
+
+@pytest.mark.filterwarnings("ignore:scatter inputs have incompatible types")  # jax-md's prune
+@pytest.mark.parametrize("dim", [2, 3])
+def test_all_pairs_compaction_gives_jaxmds_own_lists_in_its_order(dim):
+    """Without a cell list (a box under 3 cells a side) ``_jaxmd.dense_neighbours`` equals
+    jax-md's all-pairs ``neighbor_list`` entry by entry, with a custom mask, and flags the
+    overflow when K is one short of the fullest row; it raises no dtype warning of its own
+    (jax-md's all-pairs prune scatters int64 into int32 under x64)."""
+    rng = np.random.default_rng(5)
+    box = np.array([1.0, 0.8, 0.7][:dim])
+    points = jnp.asarray(rng.uniform(0, 1, (120, dim)) * box, jnp.float64)
+    cutoff = 0.4  # under 3 cells a side: all pairs
+
+    def displacement(ra, rb, **unused):
+        dr = ra - rb
+        return dr - box * jnp.round(dr / box)
+
+    m = points.shape[0]
+    parked = jnp.arange(m) % 5 == 0
+
+    def mask(idx):
+        bad = jnp.concatenate([parked, jnp.ones((1,), bool)])[idx]
+        return jnp.where(bad, idx.shape[0], idx).astype(jnp.int32)
+
+    part = _jaxmd._partition
+    fns = part.neighbor_list(
+        displacement,
+        np.asarray(box, np.float32),
+        r_cutoff=cutoff,
+        dr_threshold=0.0,
+        mask_self=True,
+        custom_mask_function=mask,
+        format=part.NeighborListFormat.Dense,
+    )
+    ref = fns.allocate(points)
+    assert ref.cell_list_capacity is None  # the all-pairs path
+    fullest = int(np.max(np.sum(np.asarray(ref.idx) < m, axis=1)))
+    for k, overflows in ((ref.max_occupancy, False), (fullest - 1, True)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", FutureWarning)
+            idx, overflow = jax.jit(
+                lambda p, k=k: _jaxmd.dense_neighbours(
+                    p,
+                    displacement=displacement,
+                    box=box,
+                    cutoff=cutoff,
+                    capacity_multiplier=1.25,
+                    mask_function=mask,
+                    cell_capacity=None,
+                    max_occupancy=k,
+                )
+            )(points)
+        assert bool(overflow) == overflows
+        expected = np.asarray(ref.idx)[:, :k]
+        np.testing.assert_array_equal(np.asarray(idx), np.where(expected < m, expected, m))
