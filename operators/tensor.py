@@ -37,8 +37,15 @@ def _concrete(x):
 
 
 def magnitude(x):
-    """Euclidean norm of a vector, |x| of a scalar, Frobenius norm of a matrix."""
-    return jnp.sqrt(jnp.sum(x * x))
+    """Euclidean norm of a vector, |x| of a scalar, Frobenius norm of a matrix.
+
+    Its derivative at ``x = 0`` is 0 (a subgradient) instead of sqrt's 0/0, so that a
+    gradient or a tangent through a state at rest stays finite: ``magnitude(v)*v`` (bed
+    friction, drag) is differentiable at ``v = 0`` with derivative 0, as it should be.
+    """
+    s = jnp.sum(x * x)
+    positive = s > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, s, 1.0)), 0.0)
 
 
 def elem(t, row, col):

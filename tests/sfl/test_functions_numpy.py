@@ -961,3 +961,20 @@ def test_random_in_float32_and_without_particles():
 def test_random_needs_a_key():
     with pytest.raises(sfl.SFLArgumentError, match="PRNG key"):
         sfl.evaluate("nrand(0, 1)")
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_magnitude_is_differentiable_at_rest(dtype):
+    """``magnitude`` has derivative 0 at 0 (not sqrt's 0/0 = NaN), so the tangent of bed
+    friction ``magnitude(v)*v`` at v = 0 is 0, as its exact derivative; elsewhere the
+    derivative is x/|x|."""
+    from operators.tensor import magnitude
+
+    zero = np.zeros(2, dtype)
+    assert float(magnitude(zero)) == 0.0
+    np.testing.assert_array_equal(np.asarray(jax.grad(magnitude)(zero)), zero)
+    _, tangent = jax.jvp(lambda v: magnitude(v) * v, (zero,), (np.ones(2, dtype),))
+    np.testing.assert_array_equal(np.asarray(tangent), zero)
+    x = np.array([3.0, 4.0], dtype)
+    assert float(magnitude(x)) == pytest.approx(5.0, rel=1e-7)
+    np.testing.assert_allclose(np.asarray(jax.grad(magnitude)(x)), [0.6, 0.8], rtol=1e-6)
