@@ -20,24 +20,53 @@
 #
 # Checks: benchmarks/validation/solitary_wave.py (docs/validation/solitary_wave.*): crest speed
 # c/sqrt(gH) against amplitude A/H, compared with c1 = 1 + A/2H (KdV) and c2 = c1 - 3A^2/20H^2
-# (Laitone), with the dissertation's moving average and central differences, in the window
-# 1.2-2.4 m past the gate. Measured (Lc = 3, cfac = 20, crest tracker xh/eta; RMS deviations
-# sigma_II from c2 and sigma_I from c1, over c0):
-#   H' = 0.17, H/dx = 10/13/15: A/H 0.19/0.18/0.21, c/c0 1.091/1.060/1.073 against c2
-#     1.092/1.085/1.098; sigma_II 0.032/0.038/0.026, sigma_I 0.032/0.041/0.032.
-#   H' = 0.24, H/dx = 10/13/15: A/H 0.42/0.46/0.52, c/c0 1.202/1.186/1.176 against c2
-#     1.181/1.198/1.221; sigma_II 0.028/0.018/0.051, sigma_I 0.022/0.048/0.092.
-#   c2 is closer than c1 in 5 of the 6 runs, but the deviation does not shrink with resolution
-#   here (the dissertation's H/dx was 52-105): the SPH wave is 1-4 % slower than c2 at
-#   H/dx >= 13, and the larger wave's speed stays ~1.18 c0 while its crest grows with resolution.
-#   The deficit depends on the sound speed, not on dt. Speed fitted over the window against c2
-#   at the mean amplitude (highest particle): nH = 12, H' = 0.17: c/c2 - 1 = -1.7 % (cfac = 20),
-#   -0.5 % (cfac = 40), -1.4 % (cfac = 20, dt halved); nH = 13: H' = 0.17 -2.2 % -> -1.2 % and
-#   H' = 0.24 -1.9 % -> +0.5 % from cfac = 20 to 40 (which also doubles alpha h c and delta h c;
-#   not separated). The highest particle's x jumps between surface particles a few dx apart:
-#   its speeds scatter 1.5-3x more than the centroid's.
-# Cost: nH = 12, Lc = 3 (the defaults): 4320 particles, 14829 steps, 80-115 s on 2 shared CPU
-# cores; nH = 15: 6745 particles, 18505 steps, ~520 s (load ~7).
+# (Laitone), with the dissertation's moving average (0.1 s) and central differences (±0.1 s),
+# run with Lc = 5 and measured from 2 m past the gate to 1.5 m before the far wall (the
+# dissertation: 4-9 m past the gate of a 10 m channel). Measured (cfac = 20, crest tracker
+# xh/eta; sigma_II, sigma_I: RMS deviations from c2 and c1 over c0; bias_II: mean of c - c2):
+#   H' = 0.24, H/dx = 8/10/13/15: A/H 0.29/0.33/0.36/0.40, sigma_II 0.050/0.027/0.012/0.010
+#     (bias_II +0.043/+0.021/+0.005/+0.005; sigma_I 0.041/0.019/0.019/0.022): decreasing at
+#     every step of resolution, and closer to c2 than to c1 from H/dx = 13 (c1 at 8 and 10,
+#     where the over-damped wave runs fast).
+#   H' = 0.17, H/dx = 8/10/13/15: A/H 0.13/0.16/0.14/0.17, sigma_II 0.052/0.032/0.033/0.019
+#     (bias_II -0.032/-0.029/-0.002/-0.015): falls from 8 to 15 but not from 10 to 13 (by
+#     0.001, within its scatter). This crest is only 1-2.5 dx high; c1 and c2 differ by
+#     0.003 c0 there, and sigma_II is mostly scatter (+-0.05 c0 from one 0.1 s point to the
+#     next: the cap centroid wobbles by 2-4 mm rms about a straight x(t) over the window,
+#     less than dx), not bias.
+#   The dissertation's sigma_II (H/dx = 52-105): 0.002-0.012.
+# What limits the measurement (runs with Lc = 3 and 5; the channel length does not change the
+# wave before the end: Lc = 3 and 5 agree to 0.02 in A/H over 1-2.3 m past the gate):
+#   - near the gate the wave is still forming. The less dissipative the run, the taller its
+#     crest there for the same speed (H' = 0.24, 1.0 m past the gate: A/H 0.49/0.55/0.63
+#     at H/dx = 10/13/15, all at c ~ 1.17-1.21 c0), so c - c2 falls to -0.08 c0 at H/dx = 15;
+#     the crest then decays towards c2 (within 0.01 by ~2.2 m at H/dx = 13-15). A window from
+#     1.2 m past the gate mixes this in and sigma_II does not fall (1.2 m to 0.6 m before the
+#     wall, Lc = 5: 0.027/0.020/0.032 at H/dx = 10/13/15; with Lc = 3, the earlier 1.2-2.4 m
+#     window: H' = 0.24 0.028/0.018/0.051, H' = 0.17 0.032/0.038/0.026).
+#   - ahead of the crest the water rises by a few mm more than 1 m ahead (at x = 0.5 m: 2-4 mm
+#     with the crest 0.6 m away at Lc = 3, 6-7 mm at Lc = 5; a KdV tail of the same amplitude
+#     gives < 0.5 mm), about the same at H/dx = 10-15, cfac = 40, or alpha and delta doubled.
+#     The SPH crest carries the column's whole excess volume (H' = 0.24, H/dx = 10: 170-190
+#     cm^2 within 0.5 m of the crest; the column's 178 cm^2) where a KdV wave of its height
+#     holds 150-163 cm^2: it is broader than a solitary wave of its height. When the raised
+#     water reaches the far wall (its level up 2 mm with the crest 1.2-1.6 m away at Lc = 5,
+#     0.9-1.1 m at Lc = 3) the crest then runs 0.03-0.05 c0 faster than c2 (the H' = 0.17
+#     cap tracker fails there altogether), hence the window's end 1.5 m before the wall.
+#   - sound speed: at H/dx = 13, H' = 0.24 (Lc = 3), cfac = 20 with alpha = 0.04 and
+#     delta = 0.2 (the alpha h c and delta h c of cfac = 40) gives the cfac = 40 run's wave
+#     (A/H within 0.03 at 1 m and 0.01 past 1.4 m, c - c2 alike; 1.2-2.4 m: sigma_II 0.014, 0.019,
+#     bias_II +0.007 and +0.013, against 0.018 and -0.012 with cfac = 20): the earlier cfac
+#     = 20 -> 40 change of the speed deficit was the dissipation's, not the compressibility's
+#     (halving dt changed the deficit by 0.3 %).
+#   - the dissertation's highest-particle tracker jumps between surface particles a few dx
+#     apart (and to other crests): sigma_II 0.036-0.106, 1.4-3.5x the centroid's (0.24: 0.106/
+#     0.061/0.037/0.036). Least-squares slopes over the same samples instead of central
+#     differences change the centroid's sigma_II by < 0.002.
+# Cost (2 shared CPU cores, load 1-10, so +-2x): Lc = 5, H/dx = 8: ~3200 particles, 17761
+# steps, 145-160 s; 10: ~5000, 22191 steps, 190-320 s; 13: ~8400, 28861 steps, 500-750 s;
+# 15: 11100-11300, 33291 steps, 530 s (load ~1) and 1490 s (load ~9). Lc = 3, nH = 12 (the
+# defaults): 4320 particles, 14829 steps, 80-115 s.
 simulation:
   case:
     workspace:

@@ -6,13 +6,21 @@ nH = H/dx, and treats the crest trajectory as the dissertation does: the crest p
 height (sampled every 5 ms of simulated time) are smoothed with a moving average over 20
 samples (dT = 0.1 s), the smoothed series is resampled on a grid of step dT, and the speed
 is the central difference of the smoothed position on that grid, (x(t + dT) - x(t - dT))/2dT
-(differences of neighbouring samples of the smoothed series are several times noisier).
-Only the crest's first passage through a window away from both ends is used (default: from
-1.2 m past the gate to 0.6 m before the far wall). Each point is an instantaneous amplitude A/H and speed
-c/sqrt(gH), compared with the first-order (KdV) speed c1 = c0 (1 + A/2H) and the
-second-order (Laitone 1960) speed c2 = c0 (1 + A/2H - 3A^2/20H^2); sigma_II and sigma_I are
-the RMS deviations from c2 and c1 over the points, relative to c0 (the dissertation's eq.
-4.11), bias_II and bias_I the mean deviations.
+(``central``; differences of neighbouring samples of the smoothed series are several times
+noisier). ``fit`` is the least-squares slope of the raw x(t) over the same 3 dT of samples
+(for white noise about as noisy as ``central``: both are reported, the figure shows
+``--speed``). Only the crest's first passage through a window away from both ends is used:
+by default from 2 m past the gate to 1.5 m before the far wall of a 5 m channel (the
+dissertation's window is 4-9 m past the gate of a 10 m channel). Nearer the gate the crest is
+still forming (at H/dx >= 13 it is up to 0.08 c0 slower than c2 of its amplitude 1-1.6 m past
+the gate, and back on c2 by ~2 m); nearer the far wall the water there has begun to rise
+(``crest distance to the far wall when its level rises 2 mm``: 1.4-1.6 m in the 5 m
+channel) and the crest runs 0.03-0.05 c0 faster than c2. Each point is an instantaneous
+amplitude A/H and speed c/sqrt(gH), compared with the first-order (KdV) speed
+c1 = c0 (1 + A/2H) and the second-order (Laitone 1960) speed c2 = c0 (1 + A/2H - 3A^2/20H^2);
+sigma_II and sigma_I are the RMS deviations from c2 and c1 over the points, relative to c0
+(the dissertation's eq. 4.11), bias_II and bias_I the mean deviations. Every run's sigma_II
+is also given for the windows that start at 1.2 m or end at 0.6 m ("sigma_II by window").
 
 Two crest trackers, both written by the scene and both reported:
 
@@ -26,13 +34,17 @@ Two crest trackers, both written by the scene and both reported:
   half-width 2 dx, above the still-water depth measured the same way at x = 0.5 m before the
   wave comes.
 
-Writes docs/validation/solitary_wave.csv (one row per point), .png (c/sqrt(gH) against A/H
-with the c1 and c2 curves, as fig. 4.3) and .json (the command, the machine, a summary per
-run). The crest series of each run are kept in benchmarks/results/solitary_wave/ (not
-committed); ``--reuse`` reads them instead of running again. ::
+Writes docs/validation/solitary_wave.csv (one row per point and estimator), .png (c/sqrt(gH)
+against A/H with the c1 and c2 curves, as fig. 4.3, and sigma_II against H/dx, as fig. 4.4)
+and .json (the command, the machine, a summary per run). The crest series of each run are
+kept in benchmarks/results/solitary_wave/ (not committed); ``--reuse`` reads them instead of
+running again. ``--fast`` (CI: ``nauticle report --run --fast``) is a smoke run of the
+pipeline, H' = 0.24 m at H/dx = 6 in a 2.5 m channel, ~30 s; its numbers are not a
+validation. ::
 
-    python benchmarks/validation/solitary_wave.py [--nH 10 13 15] [--Hc 0.17 0.24] [--Lc 3]
-        [--set cfac=40 ...] [--reuse]
+    python benchmarks/validation/solitary_wave.py [--nH 10 13 15] [--Hc 0.17 0.24] [--Lc 5]
+        [--start 2.0] [--stop 1.5] [--speed central|fit] [--set cfac=40 ...] [--reuse]
+        [--cached-only]
 """
 
 from __future__ import annotations
@@ -69,9 +81,18 @@ def c2(a):
     return 1 + a / 2 - 3 * a**2 / 20
 
 
+def run_tag(hc: float, nh: int, lc: float, precision: str, sets: dict) -> str:
+    return f"Hc{hc:g}_nH{nh}_Lc{lc:g}_{precision}" + "".join(f"_{k}{v}" for k, v in sets.items())
+
+
+def cached(hc: float, nh: int, lc: float, precision: str, sets: dict, cache: Path) -> bool:
+    tag = run_tag(hc, nh, lc, precision, sets)
+    return (cache / f"{tag}.npz").exists() and (cache / f"{tag}.json").exists()
+
+
 def simulate(hc: float, nh: int, lc: float, precision: str, sets: dict, cache: Path, reuse: bool):
     """One run: the crest series (COLUMNS) and its cost; cached as .npz + .json."""
-    tag = f"Hc{hc:g}_nH{nh}_Lc{lc:g}_{precision}" + "".join(f"_{k}{v}" for k, v in sets.items())
+    tag = run_tag(hc, nh, lc, precision, sets)
     npz, meta = cache / f"{tag}.npz", cache / f"{tag}.json"
     if reuse and npz.exists() and meta.exists():
         print(f"  reusing {npz}", flush=True)
@@ -121,8 +142,16 @@ def moving_average(a: np.ndarray, n: int) -> np.ndarray:
     return np.convolve(a, np.ones(n) / n, mode="valid")
 
 
-def crest_points(run: dict, crest: str, start: float, stop: float, width: int) -> dict:
-    """Instantaneous (t, x, A/H, c/c0) of the crest in the window, on a grid of ``width``."""
+def crest_points(
+    run: dict, crest: str, start: float, stop: float, width: int, speed: str = "central"
+) -> dict:
+    """Instantaneous (t, x, A/H, c/c0) of the crest in the window, on a grid of ``width``.
+
+    ``speed``: ``central`` (the dissertation's: moving average over ``width`` samples, then
+    central differences over +-width on the grid) or ``fit`` (the least-squares slope of the
+    raw x(t) over the same 3 width samples that a central difference draws on; A/H is averaged
+    over them too).
+    """
     col = dict(zip(COLUMNS, run["series"].T))
     t = col["t"]
     if crest == "cap":
@@ -141,6 +170,19 @@ def crest_points(run: dict, crest: str, start: float, stop: float, width: int) -
     i1 = i0 + past[0] if len(past) else len(t)
     if i1 - i0 < 3 * width:
         raise SystemExit(f"H'={run['Hc']} nH={run['nH']}: the crest spent too little time there")
+    if speed == "fit":
+        tw, xw_, aw = t[i0:i1], x[i0:i1], amp[i0:i1]
+        half = (3 * width) // 2
+        idx = np.arange(half, len(tw) - half, width)
+        c, ts, xs, amps = [], [], [], []
+        for j in idx:
+            sl = slice(j - half, j + half + 1)
+            slope = np.polyfit(tw[sl] - tw[j], xw_[sl], 1)[0]
+            c.append(-slope / C0)
+            ts.append(tw[sl].mean())
+            xs.append(xw_[sl].mean())
+            amps.append(aw[sl].mean())
+        return {"t": np.array(ts), "x": np.array(xs), "A/H": np.array(amps), "c/c0": np.array(c)}
     ts, xs, amps = (moving_average(a[i0:i1], width) for a in (t, x, amp))
     # resampled on a grid of the filter width dT; speed: central differences on that grid
     idx = np.arange(width, len(ts) - width, width)
@@ -153,6 +195,8 @@ def summarise(run: dict, pts: dict) -> dict:
     keys = ("Hc", "nH", "L", "c/c0", "particles", "lost", "steps", "run_s", "wall_s")
     return {
         **{("sound speed/c0" if k == "c/c0" else k): run[k] for k in keys},
+        "compile_s": run.get("compile_s"),
+        "set": run.get("set", {}),
         "H/dx": round(H / run["dx"], 3),
         "points": len(a),
         "t range": [round(float(pts["t"][0]), 3), round(float(pts["t"][-1]), 3)],
@@ -166,16 +210,36 @@ def summarise(run: dict, pts: dict) -> dict:
         "bias_I": float(np.mean(c - c1(a))),
         "sigma_II": float(np.sqrt(np.mean((c - c2(a)) ** 2))),
         "sigma_I": float(np.sqrt(np.mean((c - c1(a)) ** 2))),
+        "crest distance to the far wall when its level rises 2 mm": far_wall_rise(run),
     }
 
 
+def far_wall_rise(run: dict, rise: float = 0.002) -> float | None:
+    """Where the crest (cap tracker) is when the water at the far wall has risen by ``rise``.
+
+    The water ahead of the SPH crest rises long before a KdV profile's tail would reach it (a
+    few mm more than 1 m ahead); once the crest runs into that raised water near the far wall
+    it is no longer a wave on still water of depth H, so the window ends before it.
+    """
+    col = dict(zip(COLUMNS, run["series"].T))
+    level = col["y_left"] + run["dx"] / 2 - H
+    # after the crest is 1.2 m past the gate (the start's slosh at the wall has died down)
+    amp = (col["depth_cap"] - col["depth_ahead"][col["t"] < 0.5].mean()) / H
+    passed = np.nonzero((col["x_cap"] < run["L"] - GATE - 1.2) & (amp > 0.05))[0]
+    if len(passed) == 0:
+        return None
+    late = np.nonzero((level > rise) & (np.arange(len(level)) > passed[0]))[0]
+    return None if len(late) == 0 else round(float(col["x_cap"][late[0]]), 3)
+
+
 def plot(results: list[tuple[dict, dict]], path: Path, crest: str) -> None:
+    """Figure 4.3 (speed against amplitude) and figure 4.4 (sigma_II against resolution)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.6), gridspec_kw={"width_ratios": [3, 2]})
     lo = min(p["A/H"].min() for _, p in results)
     hi = max(p["A/H"].max() for _, p in results)
     a = np.linspace(max(0.0, lo - 0.03), hi + 0.03, 200)
@@ -196,8 +260,21 @@ def plot(results: list[tuple[dict, dict]], path: Path, crest: str) -> None:
         )
     ax.set_xlabel("A/H")
     ax.set_ylabel("c/√(gH)")
-    ax.set_title(f"Solitary wave, 2-D SPH with penalty walls (crest tracker: {crest})", fontsize=9)
+    ax.set_title(f"Solitary wave, 2-D SPH with penalty walls (crest: {crest})", fontsize=9)
     ax.legend(fontsize=7)
+    for hc in sorted({s["Hc"] for s, _ in results}):
+        rows = sorted((s for s, _ in results if s["Hc"] == hc), key=lambda s: s["nH"])
+        colour = colours.get(hc, "tab:green")
+        nh = [s["nH"] for s in rows]
+        bx.plot(nh, [s["sigma_II"] for s in rows], "o-", color=colour, label=f"H' = {hc} m")
+        bx.plot(nh, [abs(s["bias_II"]) for s in rows], "x:", color=colour, label="|bias_II|")
+    bx.set_xlabel("H/dx")
+    bx.set_ylabel("σII (RMS of c - c2, over c0)")
+    bx.set_ylim(bottom=0)
+    bx.set_xticks(resolutions)
+    bx.set_title("RMS deviation from c2 against resolution (fig. 4.4)", fontsize=9)
+    bx.legend(fontsize=7)
+    bx.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
@@ -207,35 +284,69 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nH", type=int, nargs="+", default=[10, 13, 15], help="rows over H")
     ap.add_argument("--Hc", type=float, nargs="+", default=[0.17, 0.24], help="column height H'")
-    ap.add_argument("--Lc", type=float, default=3.0, help="channel length, m")
+    ap.add_argument("--Lc", type=float, default=5.0, help="channel length, m")
     ap.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE", help="more overrides")
     ap.add_argument("--precision", default="double")
     ap.add_argument("--crest", choices=["cap", "highest"], default="cap", help="for the figure")
-    ap.add_argument("--start", type=float, default=1.2, help="window start, m past the gate")
-    ap.add_argument("--stop", type=float, default=0.6, help="window end, m from the far wall")
+    ap.add_argument("--speed", choices=["central", "fit"], default="central", help="for the figure")
+    ap.add_argument("--start", type=float, default=2.0, help="window start, m past the gate")
+    ap.add_argument("--stop", type=float, default=1.5, help="window end, m from the far wall")
     ap.add_argument("--width", type=int, default=20, help="moving-average samples")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "validation")
     ap.add_argument("--cache", type=Path, default=RESULTS / "solitary_wave")
     ap.add_argument("--reuse", action="store_true", help="read cached runs instead of running")
+    ap.add_argument(
+        "--cached-only",
+        action="store_true",
+        help="with --reuse: leave out the (H', nH) pairs that have no cached run",
+    )
+    ap.add_argument(
+        "--fast",
+        action="store_true",
+        help="CI smoke run: H' = 0.24 m, H/dx = 6, 2.5 m channel, window 1.2 to 0.6 m (no reuse)",
+    )
     args = ap.parse_args()
+    if args.fast:
+        args.Hc, args.nH, args.Lc, args.reuse = [0.24], [6], 2.5, False
+        args.start, args.stop = 1.2, 0.6
     sets = dict(s.split("=", 1) for s in args.set)
+    # the same runs seen through the earlier window too (from 1.2 to 0.6 m)
+    windows = sorted({(1.2, 0.6), (1.2, args.stop), (args.start, 0.6), (args.start, args.stop)})
 
-    runs = []
+    runs, left_out = [], []
     for hc in args.Hc:
         for nh in args.nH:
+            if args.cached_only and not cached(hc, nh, args.Lc, args.precision, sets, args.cache):
+                print(f"  H'={hc} nH={nh}: no cached run, left out (--cached-only)")
+                left_out.append({"Hc": hc, "nH": nh})
+                continue
             run = simulate(hc, nh, args.Lc, args.precision, sets, args.cache, args.reuse)
-            pts = {
-                m: crest_points(run, m, args.start, args.stop, args.width)
-                for m in ("cap", "highest")
-            }
-            runs.append({"summary": {m: summarise(run, p) for m, p in pts.items()}, "points": pts})
+            pts, summ = {}, {}
+            for m in ("cap", "highest"):
+                for sp in ("central", "fit"):
+                    key = m if sp == "central" else f"{m} fit"
+                    pts[key] = crest_points(run, m, args.start, args.stop, args.width, sp)
+                    summ[key] = summarise(run, pts[key])
+            by_window = {}
+            for st, sp in windows:
+                row = {}
+                for m in ("cap", "highest"):
+                    try:
+                        p = crest_points(run, m, st, sp, args.width, args.speed)
+                        row[m] = round(summarise(run, p)["sigma_II"], 5)
+                    except SystemExit:
+                        row[m] = None
+                by_window[f"{st:g} m past the gate to {sp:g} m before the far wall"] = row
+            summ["cap"]["sigma_II by window"] = by_window
+            runs.append({"summary": summ, "points": pts})
 
     head = (
         f"{'H/dx':>4} {'Hc':>5} {'parts':>6} {'steps':>6} {'wall s':>6} {'pts':>3} {'A/H':>6} "
         f"{'c/c0':>6} {'c2/c0':>6} {'c1/c0':>6} {'biasII':>7} {'sigII':>6} {'biasI':>7} {'sigI':>6}"
     )
-    for method in ("cap", "highest"):
-        print(f"\ncrest tracker: {method}" + (" (figure, CSV)" if method == args.crest else ""))
+    figure_key = args.crest if args.speed == "central" else f"{args.crest} fit"
+    for method in ("cap", "cap fit", "highest", "highest fit"):
+        print(f"\ncrest: {method}" + (" (figure, CSV, summary)" if method == figure_key else ""))
         print(head)
         for r in runs:
             s = r["summary"][method]
@@ -246,38 +357,56 @@ def main() -> None:
                 f"{s['bias_II']:>7.4f} {s['sigma_II']:>6.4f} {s['bias_I']:>7.4f} "
                 f"{s['sigma_I']:>6.4f}"
             )
+    print(f"\nsigma_II ({args.speed} speeds, cap/highest) by window:")
+    for r in runs:
+        s = r["summary"]["cap"]
+        print(f"  H'={s['Hc']} H/dx={s['nH']}:")
+        for k, v in s["sigma_II by window"].items():
+            print(f"    {k}: {v['cap']} / {v['highest']}")
 
     args.out.mkdir(parents=True, exist_ok=True)
     with open(args.out / "solitary_wave.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["crest", "Hc", "nH", "t", "x", "A/H", "c/c0", "c1/c0", "c2/c0"])
         for r in runs:
-            for method in ("cap", "highest"):
+            for method in ("cap", "cap fit", "highest", "highest fit"):
                 s, p = r["summary"][method], r["points"][method]
                 for k in range(len(p["t"])):
                     a = p["A/H"][k]
                     values = (p["t"][k], p["x"][k], a, p["c/c0"][k], c1(a), c2(a))
                     w.writerow([method, s["Hc"], s["nH"]] + [f"{v:.6g}" for v in values])
-    results = [(r["summary"][args.crest], r["points"][args.crest]) for r in runs]
-    plot(results, args.out / "solitary_wave.png", args.crest)
+    results = [(r["summary"][figure_key], r["points"][figure_key]) for r in runs]
+    plot(results, args.out / "solitary_wave.png", figure_key)
+
+    def shown(v):
+        if not isinstance(v, Path):
+            return v
+        v = v.resolve()
+        return str(v.relative_to(ROOT)) if v.is_relative_to(ROOT) else str(v)
+
     payload = {
         "scene": str(SCENE.relative_to(ROOT)),
-        "settings": {
-            k: (str(v.resolve().relative_to(ROOT)) if isinstance(v, Path) else v)
-            for k, v in vars(args).items()
-        },
+        "settings": {k: shown(v) for k, v in vars(args).items()},
         "runs": [r["summary"] for r in runs],
-        "summary": report_summary([r["summary"] for r in runs], args.crest),
+        "left out (not run)": left_out,
+        "summary": report_summary([r["summary"] for r in runs], figure_key, args),
     }
     print(f"saved {save('solitary_wave', payload, args.out / 'solitary_wave.json')}")
     print(f"saved {args.out / 'solitary_wave.csv'} and {args.out / 'solitary_wave.png'}")
 
 
-def report_summary(runs: list[dict], crest: str = "cap") -> dict:
-    """The ``nauticle report`` summary: RMS deviation of the crest speed from c2 per run."""
+def report_summary(runs: list[dict], crest: str = "cap", args=None) -> dict:
+    """The ``nauticle report`` summary: RMS deviation of the crest speed from c2 per run.
+
+    The check "below coarser" compares sigma_II with the same column height's next coarser
+    H/dx (figure 4.4's claim: it decreases with resolution).
+    """
     rows = []
-    for r in runs:
+    previous: dict[float, float] = {}
+    for r in sorted(runs, key=lambda r: (r[crest]["Hc"], r[crest]["nH"])):
         s = r[crest]
+        coarser = previous.get(s["Hc"])
+        previous[s["Hc"]] = s["sigma_II"]
         rows.append(
             {
                 "series": f"H' = {s['Hc']:g} m",
@@ -290,15 +419,25 @@ def report_summary(runs: list[dict], crest: str = "cap") -> dict:
                 "checks": {
                     "mean A/H": f"{s['mean A/H']:.3f}",
                     "mean c/c0 (c2/c0)": f"{s['mean c/c0']:.3f} ({s['mean c2/c0']:.3f})",
+                    "bias_II": f"{s['bias_II']:+.4f}",
                     "closer to c2 than c1": "yes" if s["sigma_II"] < s["sigma_I"] else "no",
+                    "below coarser": ""
+                    if coarser is None
+                    else ("yes" if s["sigma_II"] < coarser else "no"),
                 },
             }
+        )
+    where = ""
+    if args is not None:
+        where = (
+            f"; L = {args.Lc:g} m channel, window from {args.start:g} m past the gate to "
+            f"{args.stop:g} m before the far wall"
         )
     return {
         "title": "Solitary wave in a wave channel (dissertation chapter 4, figures 4.3-4.4)",
         "reference": "first-order (KdV) c1 = c0(1 + A/2H) and second-order (Laitone) "
         "c2 = c0(1 + A/2H - 3A^2/20H^2), c0 = sqrt(gH)",
-        "metric": f"RMS deviation of the crest speed from c2, over c0 ({crest} tracker)",
+        "metric": f"RMS deviation of the crest speed from c2, over c0 ({crest} tracker{where})",
         "rows": rows,
         "figure": "solitary_wave.png",
     }
