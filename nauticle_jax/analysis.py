@@ -12,7 +12,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from operators.requirements import Neighbours, PairRequirement, pair_requirements
+from operators.pairs import memory_key
+from operators.requirements import (
+    Neighbours,
+    PairHistory,
+    PairRequirement,
+    pair_history,
+    pair_requirements,
+    written_arguments,
+)
 from sfl.ast import Call, Expression, Name, Node, to_text
 from sfl.registry import Registry
 
@@ -29,7 +37,9 @@ class PairNeed:
     ``requirement`` says which provider supplies the pairs. For :class:`Neighbours`,
     ``radius`` and ``kernel`` are the syntax trees of its radius and kernel arguments
     (``kernel`` None if the operator takes none); ``radius_names`` the symbols the radius
-    depends on. Other requirements have neither (both None).
+    depends on. Other requirements have neither (both None). ``memory``: the name and the
+    :class:`~operators.requirements.PairHistory` of the per-pair memory the call keeps
+    (None if it keeps none).
     """
 
     function: str
@@ -37,6 +47,7 @@ class PairNeed:
     expression: Expression
     radius: Node | None
     kernel: Node | None
+    memory: tuple[str, PairHistory] | None = None
 
     @property
     def cell_list(self) -> bool:
@@ -72,6 +83,7 @@ class ExprInfo:
     random: bool
     pairs: tuple[PairNeed, ...]
     kernels: tuple[str, ...]  # the kernel arguments, as written
+    writes: frozenset[str] = frozenset()  # fields assigned by calls as a side effect
 
 
 def analyse(expr: Expression, registry: Registry) -> ExprInfo:
@@ -82,6 +94,7 @@ def analyse(expr: Expression, registry: Registry) -> ExprInfo:
     random = False
     pairs: list[PairNeed] = []
     kernels: list[str] = []
+    writes: set[str] = set()
     for node in expr.root.walk():
         if not isinstance(node, Call):
             continue
@@ -97,6 +110,10 @@ def analyse(expr: Expression, registry: Registry) -> ExprInfo:
             if isinstance(arg, Name):
                 history.add(arg.id)
                 history_nodes.append((node.func, arg))
+        for i in written_arguments(spec):
+            arg = node.args[i] if i < len(node.args) else None
+            if isinstance(arg, Name):
+                writes.add(arg.id)
         for req in pair_requirements(spec):
             if not isinstance(req, Neighbours):
                 pairs.append(PairNeed(node.func, req, expr, None, None))
@@ -107,7 +124,11 @@ def analyse(expr: Expression, registry: Registry) -> ExprInfo:
             if req.kernel_arg is not None and req.kernel_arg < len(node.args):
                 kernel = node.args[req.kernel_arg]
                 kernels.append(to_text(kernel))
-            pairs.append(PairNeed(node.func, req, expr, node.args[req.radius_arg], kernel))
+            keeps = pair_history(spec)
+            memory = None
+            if keeps is not None and len(node.args) >= keeps.min_args:
+                memory = (memory_key(keeps.group, node), keeps)
+            pairs.append(PairNeed(node.func, req, expr, node.args[req.radius_arg], kernel, memory))
     return ExprInfo(
         reads=frozenset(expr.names()),
         history=frozenset(history),
@@ -116,4 +137,5 @@ def analyse(expr: Expression, registry: Registry) -> ExprInfo:
         random=random,
         pairs=tuple(pairs),
         kernels=tuple(kernels),
+        writes=frozenset(writes),
     )

@@ -64,6 +64,10 @@ class SceneContext(Context):
         self.state: State | None = None
         self.write_case: Any = None
         self.counters: dict[str, jax.Array] = {}
+        self.pair_memory: Any = None  # a pairmemory.Book in a step with per-pair memories
+        # fields an operator assigns as a side effect (requirements.WritesArgument), applied
+        # by the Program after the equation's own assignment
+        self.side_writes: dict[str, Any] = {}
 
     def symbol(self, name: str, node: Name) -> Val:
         if name in self.fields:

@@ -91,6 +91,11 @@ def describe_plan(scene) -> str:
         lines.append(f"  neighbours: needed by {_list(who)}")
         if nb is not None:
             lines += ["    " + line for line in nb.describe()]
+        from .pairmemory import declared
+
+        for name, channels in declared(plan).items():  # contact laws with a history
+            kept = ", ".join(f"{c} {t or 'scalar'}" for c, t in channels)
+            lines.append(f"    per-pair memory {name}: {kept} per neighbour slot, carried")
         lines.append(f"  kernels: {_list(_kernel_names(scene))}")
     else:
         lines.append("  neighbours: not needed (no neighbour list is built)")

@@ -25,6 +25,7 @@ from sfl.evaluator import evaluate_expression
 from sfl.registry import Registry
 
 from . import neighbours as nb
+from . import pairmemory
 from .analysis import names_in
 from .errors import CapacityError, CaseError
 from .hostcontext import HostContext
@@ -290,10 +291,10 @@ class Interactions:
         if sizes is not None:
             nl = nb.allocate_sized(self.spec, r, state.alive, *sizes)
             if not bool(nl.did_overflow):
-                return state.replace(neighbours=nl)
+                return pairmemory.fit(state.replace(neighbours=nl))
         elif self._is_initial(r, state.alive):  # the usual first state: allocated already
-            return state.replace(neighbours=self.initial_list())
-        return state.replace(neighbours=nb.allocate(self.spec, r, state.alive))
+            return pairmemory.fit(state.replace(neighbours=self.initial_list()))
+        return pairmemory.fit(state.replace(neighbours=nb.allocate(self.spec, r, state.alive)))
 
     def _is_initial(self, r, alive) -> bool:
         """Whether ``r`` and ``alive`` are the scene's initial positions and mask (host)."""
@@ -335,7 +336,8 @@ class Interactions:
                 f"the neighbour list cannot grow beyond {k} neighbours per particle; "
                 "particles are clumping, which usually means the scene is unstable"
             )
-        return state.replace(neighbours=nb.allocate_sized(self.spec, r, state.alive, k, g, cell))
+        nl = nb.allocate_sized(self.spec, r, state.alive, k, g, cell)
+        return pairmemory.fit(state.replace(neighbours=nl))  # per-pair memories follow K
 
     def sizes(self, state: State) -> tuple[int, int, int | None]:
         """(K, G, cell capacity) of the state's list, for checkpoints."""

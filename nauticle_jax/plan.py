@@ -690,6 +690,7 @@ def make_plan(
                     where=where,
                 )
             history.add(arg.id)
+        written.update(info.writes)  # fields an operator assigns (collision_handler's radii)
         pair_needs.extend(info.pairs)
         cell_list = any(p.cell_list for p in info.pairs)
         flags["neighbours"] |= cell_list

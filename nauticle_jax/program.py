@@ -23,7 +23,7 @@ from sfl.errors import SFLArgumentError
 from sfl.evaluator import describe_shape, evaluate_expression
 from sfl.registry import Registry
 
-from . import auxiliary, merger, population, splitting
+from . import auxiliary, merger, pairmemory, population, splitting
 from .context import SceneContext, builtin_symbols
 from .errors import CaseError
 from .plan import (
@@ -295,10 +295,10 @@ class Program:
             counters=counters,
         )
         if neighbours is not None:
-            return state.replace(neighbours=neighbours)
-        if self.interactions is not None:
+            state = state.replace(neighbours=neighbours)
+        elif self.interactions is not None:
             state = self.interactions.attach(state, self.all_fields(params, state))
-        return state
+        return state.replace(pairs=pairmemory.initial(self.plan, state, self.dtype))
 
     def adopt(self, state: State, params) -> State:
         """``state`` of the same scene with fewer particle slots, moved into this program's
@@ -394,6 +394,8 @@ class Program:
         ctx.counters = dict(state.counters)
         if pairs and self.interactions is not None:
             ctx.interactions = self.interactions.begin(state, fields, presets)
+            if state.pairs:  # contact laws with a per-pair history (nauticle_jax.pairmemory)
+                ctx.pair_memory = pairmemory.Book(state.pairs)
         return ctx
 
     def pair_presets(self, params, state: State, frozen=None, constants=None):
@@ -504,6 +506,7 @@ class Program:
             alive=ctx.alive(),
             neighbours=nbrs,
             counters=ctx.counters,
+            pairs=state.pairs if ctx.pair_memory is None else ctx.pair_memory.result(),
         )
         values = jnp.stack(rule) if rule else jnp.zeros((0,), self.dtype)
         return new, values
@@ -598,9 +601,14 @@ class Program:
     def _solve(self, ctx, equations) -> None:
         """Solve a list of equations in order."""
         for eq in equations:
+            ctx.side_writes.clear()
             new = self.value_of(ctx, eq.lhs, eq.target, eq.rhs, eq.where)
+            writes = dict(ctx.side_writes)  # the condition's operators write nothing
             mask = self._condition(ctx, eq) if eq.condition is not None else None
             self._assign(ctx, eq.lhs, eq.target, new, mask)
+            for name, value in writes.items():  # e.g. collision_handler's radii
+                self._assign(ctx, name, "field", jnp.asarray(value, self.dtype))
+            ctx.side_writes.clear()
 
     def _iterate(self, ctx, block: IteratePlan, differentiable: bool) -> None:
         """Repeat ``block.body`` until ``block.until`` holds or ``max_iterations`` passes ran.
@@ -640,6 +648,9 @@ class Program:
 
         start = save()
         false = jnp.zeros((), bool)
+        book = ctx.pair_memory
+        if book is not None:  # a per-pair history written in a loop body would leak
+            book.locked = block.name
         if differentiable:
 
             def scan_body(carry, _):
@@ -668,6 +679,8 @@ class Program:
             values, count, done = jax.lax.while_loop(
                 cond, loop_body, (start, jnp.zeros((), jnp.int32), false)
             )
+        if book is not None:
+            book.locked = None
         load(values)
         key = unconverged_key(block.name)
         ctx.counters[key] = ctx.counters[key] + (~done).astype(jnp.int32)

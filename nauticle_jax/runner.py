@@ -19,7 +19,7 @@ import numpy as np
 
 from operators.requirements import Bonds
 
-from . import population, xla
+from . import pairmemory, population, xla
 from .compile_time import CompileTimer
 from .errors import CapacityError, DivergenceError, ResumeError
 from .frames import FrameRunner, fixed_steps, output_times
@@ -162,7 +162,7 @@ class Runner:
                 vtk_fields,
                 binary=self.plan.output_format == "binary",
                 alive=alive,
-                lines=self._bond_lines(fields, alive),
+                lines=self._bond_lines(fields, alive, state),
             )
         if self.hdf5:
             assert self.store is not None  # opened by _open whenever hdf5 is on
@@ -170,7 +170,26 @@ class Runner:
                 index, float(state.time), int(state.step), fields, variables, alive
             )
 
-    def _bond_lines(self, fields, alive):
+    def _bond_lines(self, fields, alive, state=None):
+        """The scene's springs as VTK lines: the bonds whose two particles still live; and
+        collision_handler's contacts (their per-pair memory), with their data."""
+        springs = self._spring_lines(fields, alive)
+        contacts = None
+        if state is not None and state.pairs:
+            contacts = pairmemory.contact_lines(state.pairs, "collision(", fields.get("id"))
+            if contacts is not None:  # the original writes alpha = 0 for every pair
+                contacts[1]["alpha"] = np.zeros(len(contacts[0]))
+        if springs is None or contacts is None:
+            return springs if contacts is None else contacts
+        names = list(springs[1]) + [k for k in contacts[1] if k not in springs[1]]
+
+        def column(part, k):
+            return part[1].get(k, np.zeros(len(part[0])))
+
+        pairs = np.concatenate([springs[0], contacts[0]])
+        return pairs, {k: np.concatenate([column(springs, k), column(contacts, k)]) for k in names}
+
+    def _spring_lines(self, fields, alive):
         """The scene's springs as VTK lines: the bonds whose two particles still live."""
         provider = self.program.pair_providers.get(Bonds)
         if provider is None:
@@ -205,6 +224,7 @@ class Runner:
             "key": key_to_array(state.key),
             "alive": st.alive,
             "counters": st.counters,
+            "pairs": pairmemory.to_payload(st.pairs),
             "params": {k: np.asarray(v) for k, v in _host(self.params).items()},
         }
         assert self.store is not None  # opened by _open whenever hdf5 is on
@@ -290,6 +310,10 @@ class Runner:
         if self.program.interactions is not None:
             state = self.program.interactions.attach(
                 state, self.program.all_fields(self.params, state)
+            )
+        if template.pairs:  # contacts with a history carry on (a run from before: afresh)
+            state = pairmemory.fit(
+                state.replace(pairs=pairmemory.from_payload(payload.get("pairs"), template.pairs))
             )
         return state
 

@@ -21,7 +21,9 @@ class State:
     bool (only with cutoff boundaries); ``neighbours``: the neighbour list (only if an
     equation needs one); ``counters``: int32 diagnostics counted since the start of the run,
     e.g. ``unconverged:NAME``, the steps in which iterate block NAME reached its
-    ``max_iterations`` without meeting its condition.
+    ``max_iterations`` without meeting its condition; ``pairs``: the per-pair memories of
+    contact laws with a history, name -> :class:`~nauticle_jax.pairmemory.PairMemory` (only
+    if an equation keeps one; see :mod:`nauticle_jax.pairmemory`).
     """
 
     fields: dict[str, jax.Array]
@@ -34,6 +36,7 @@ class State:
     alive: jax.Array | None = None
     neighbours: Any = None
     counters: dict[str, jax.Array] = field(default_factory=dict)
+    pairs: dict[str, Any] = field(default_factory=dict)
 
     def replace(self, **changes) -> State:
         """A copy with some entries changed."""
@@ -65,6 +68,7 @@ jax.tree_util.register_dataclass(
         "alive",
         "neighbours",
         "counters",
+        "pairs",
     ],
     meta_fields=[],
 )

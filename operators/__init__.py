@@ -11,6 +11,7 @@ from sfl.registry import Registry, install_default
 
 from . import (
     arithmetic,
+    collision,
     cones,
     crowd,
     dem,
@@ -44,6 +45,7 @@ def build_registry() -> Registry:
         laws,
         md,
         dem,
+        collision,
         probes,
         vortex,
         crowd,

@@ -1,6 +1,6 @@
 """Soft-sphere contact laws ``dem_l`` and ``dem_a`` (features §1.10) and ``dem_energy``.
 
-``dem_l(v, omega, R, m, E, nu, mu[, e])`` is the contact force on each particle from the
+``dem_l(v, omega, R, m, E, nu, mu[, e[, dt]])`` is the contact force on each particle from the
 neighbours it overlaps, ``dem_a(...)`` (same arguments) the torque of that force about the
 particle's centre, ``dem_energy(R, E, nu)`` the elastic energy stored in the contacts. A
 pair touches where ``d < R_i + R_j`` (the overlap ``delta = R_i + R_j - d > 0``); with
@@ -28,8 +28,8 @@ pair touches where ``d < R_i + R_j`` (the overlap ``delta = R_i + R_j - d > 0``)
   holds for exactly this force). The collision time of the undamped law (``e = 1``) is
   Hertz's ``t_c = 2.8683 (m*^2/(R* E*^2 v0))^(1/5)`` for a head-on impact at speed ``v0``.
 
-* tangential force on i, Coulomb sliding friction (no tangential spring, as the original:
-  a stick phase needs a pair history)::
+* tangential force on i, Coulomb sliding friction (no tangential spring, as the original;
+  the ninth argument ``dt`` adds Mindlin's, below)::
 
       F_t = mu_ij max(-F_n . n, 0) u/|u|   where |u| > 1e-6, else 0,
       u = v_rel - (v_rel.n) n - (r_ci omega_i + r_cj omega_j) x n,
@@ -38,6 +38,26 @@ pair touches where ``d < R_i + R_j`` (the overlap ``delta = R_i + R_j - d > 0``)
   ``u`` is the slip velocity of j's surface relative to i's at the contact point (in 2-D
   ``omega`` is the scalar spin about z and ``omega x n = omega (-n_y, n_x)``); friction
   drags i along the slip and is bounded by ``mu`` times the repulsive normal force.
+
+* with a ninth argument, the time step ``dt``, the tangential force is Mindlin's spring
+  instead (Hertz-Mindlin; the stick phase needs a pair history, kept by the engine per
+  contact from step to step, :mod:`nauticle_jax.pairmemory`)::
+
+      F_t = k_t xi + eta_t u   capped at   |F_t| <= mu_ij max(-F_n . n, 0),
+      k_t = 8 G* sqrt(R* delta),   eta_t = alpha sqrt(m* k_t),
+      G* = G_i G_j / ((2 - nu_i) G_j + (2 - nu_j) G_i),   G = E/(2 (1 + nu)),
+
+  ``xi`` the tangential displacement accumulated since the contact began: last step's ``xi``
+  turned into the current tangent plane (its length kept), plus ``(u_last + u) dt/2`` (the
+  trapezoidal rule; with velocity Verlet's predicted velocities this is Verlet's own
+  displacement), or ``u delta/(-v_rel.n)`` in the step where the contact began (the part
+  of the step it touched). Where the cap acts the contact slides and ``xi`` is set to
+  ``(F_t - eta_t u)/k_t``; when the contact opens ``xi`` is forgotten. ``dt`` must be one
+  value (the step the scene takes), and the memory advances once per step: calls with the
+  same arguments (``dem_l`` and ``dem_a``) share it, so call each once per step (not in an
+  ``iterate`` block). With ``e = 1`` (``alpha = 0``) the spring is undamped. The default
+  (7 or 8 arguments) stays the original's sliding friction: it needs no history and no
+  ``dt``, and the existing scenes and their validation keep their meaning.
 
 * torque on i: ``r_ci n x F_t``, a scalar (z) in 2-D and a 3-vector in 3-D.
 
@@ -84,8 +104,19 @@ import jax.numpy as jnp
 from sfl.errors import ArgumentProblem
 from sfl.registry import FunctionSpec, Registry
 
-from .pairs import Operand, finish, neighbour_sum, operand, pair, scalar_operand, source
-from .requirements import Neighbours
+from .pairs import (
+    Operand,
+    finish,
+    memory_key,
+    neighbour_sum,
+    operand,
+    pair,
+    recall,
+    remember,
+    scalar_operand,
+    source,
+)
+from .requirements import Neighbours, PairHistory
 
 ALPHA_ORIGINAL = 1.0 / (8.0 * math.sqrt(2.0))  # the original's eta = sqrt(k m*/2)/8
 SLIP = 1e-6  # slip speeds below this carry no friction (the original's NAUTICLE_EPS)
@@ -129,6 +160,8 @@ class _Contacts:
     r_ci: jax.Array
     r_cj: jax.Array
     dim: int
+    r_i: jax.Array
+    r_j: jax.Array
 
 
 def _contacts(ctx, src, call, args, where: tuple[int, int, int]) -> _Contacts:
@@ -151,7 +184,7 @@ def _contacts(ctx, src, call, args, where: tuple[int, int, int]) -> _Contacts:
     e_star = _safe_div(e_i * e_j, e_j * (1 - nu_i * nu_i) + e_i * (1 - nu_j * nu_j))
     sqrt_r = jnp.sqrt(jnp.where(r_star > 0, r_star, 1.0))
     k = jnp.where(touching & (r_star > 0), 4.0 / 3.0 * e_star * sqrt_r, 0.0)
-    return _Contacts(touching, n, delta, k, r_i - delta / 2, r_j - delta / 2, src.dim)
+    return _Contacts(touching, n, delta, k, r_i - delta / 2, r_j - delta / 2, src.dim, r_i, r_j)
 
 
 def _scalar(ctx, src, val, node, what: str, arg: int) -> Operand:
@@ -186,6 +219,8 @@ def _forces(ctx, call, args):
     w = operand(ctx, src, omega, call.args[1], vector=dim == 3)
     m = _scalar(ctx, src, args[3], call.args[3], "the mass m", 3)
     mu = _scalar(ctx, src, args[6], call.args[6], "the friction coefficient mu", 6)
+    nu = _scalar(ctx, src, args[5], call.args[5], "Poisson's ratio nu", 5)
+    young = _scalar(ctx, src, args[4], call.args[4], "Young's modulus E", 4)
     if len(args) > 7:
         e = _scalar(ctx, src, args[7], call.args[7], "the restitution e", 7)
         alpha = damping_alpha(_mean(e))
@@ -202,11 +237,72 @@ def _forces(ctx, call, args):
     f_n = jnp.where(c.touching, f_n, 0.0)
     spin_sum = pair(c.r_ci, spin) * w.i + pair(c.r_cj, spin) * w.j
     slip = v_rel - pair(v_n, (dim,)) * c.n - _cross(spin_sum, c.n, dim)
+    cap = _mean(mu) * jnp.maximum(-f_n, 0.0)  # Coulomb's bound on the tangential force
+    if len(args) > 8:
+        f_t = _mindlin(ctx, src, call, args, c, slip, v_n, cap, alpha, m_star, young, nu)
+        return pair(f_n, (dim,)) * c.n, f_t, c
     s2 = jnp.sum(slip * slip, axis=-1)
     sliding = c.touching & (s2 > SLIP * SLIP)
     speed = jnp.sqrt(jnp.where(sliding, s2, 1.0))
-    f_t = jnp.where(sliding, _mean(mu) * jnp.maximum(-f_n, 0.0) / speed, 0.0)
+    f_t = jnp.where(sliding, cap / speed, 0.0)
     return pair(f_n, (dim,)) * c.n, pair(f_t, (dim,)) * slip, c
+
+
+def _norm(x, where):
+    """``|x|`` over the last axis where ``where`` (and |x| > 0), 0 elsewhere; finite
+    gradients on both branches."""
+    x2 = jnp.sum(x * x, axis=-1)
+    ok = where & (x2 > 0)
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, x2, 1.0)), 0.0), ok
+
+
+def _mindlin(ctx, src, call, args, c: _Contacts, slip, v_n, cap, alpha, m_star, young, nu):
+    """The tangential force of the Mindlin spring ``(N, K, d)`` (see the module docstring);
+    stores the tangential displacement of every touching pair for the next step."""
+    dim = c.dim
+    dt_val = args[8]
+    if dt_val.tshape != () or dt_val.per_particle:
+        raise ArgumentProblem("the time step dt must be one scalar value", arg=8)
+    dt = jnp.asarray(dt_val.data, c.delta.dtype)
+    g_i = young.i / (2.0 * (1.0 + nu.i))
+    g_j = young.j / (2.0 * (1.0 + nu.j))
+    g_star = _safe_div(g_i * g_j, (2.0 - nu.i) * g_j + (2.0 - nu.j) * g_i)
+    r_star = _safe_div(c.r_i * c.r_j, c.r_i + c.r_j)
+    a2 = jnp.where(c.touching, r_star * c.delta, 0.0)  # the contact radius squared
+    a = jnp.where(a2 > 0, jnp.sqrt(jnp.where(a2 > 0, a2, 1.0)), 0.0)
+    k_t = jnp.where(c.touching, 8.0 * g_star * a, 0.0)
+    mk = m_star * k_t
+    eta_t = alpha * jnp.where(mk > 0, jnp.sqrt(jnp.where(mk > 0, mk, 1.0)), 0.0)
+    key = memory_key("dem", call)
+    stored = recall(ctx, src, key)
+    if stored is None:
+        xi, before, known = jnp.zeros_like(slip), slip, jnp.zeros_like(c.delta)
+    else:
+        xi, before, known = stored["xi"], stored["u"], stored["on"]
+    # rotate the stored displacement into the current tangent plane, keeping its length
+    size, _ = _norm(xi, c.touching)
+    xi = xi - pair(jnp.sum(xi * c.n, axis=-1), (dim,)) * c.n
+    size_t, ok = _norm(xi, c.touching)
+    xi = xi * pair(jnp.where(ok, size / jnp.where(ok, size_t, 1.0), 0.0), (dim,))
+    # the trapezoidal rule over the step (the last step's slip, where the pair was stored),
+    # which with velocity Verlet's predicted velocities is Verlet's own displacement
+    before = before - pair(jnp.sum(before * c.n, axis=-1), (dim,)) * c.n
+    old = pair(known > 0, (dim,))
+    # a new contact began within the step: it has touched for delta/(approach speed)
+    approach = -v_n
+    since = jnp.where(approach * dt > c.delta, c.delta / jnp.where(approach > 0, approach, 1.0), dt)
+    xi = jnp.where(old, xi + 0.5 * (before + slip) * dt, slip * pair(since, (dim,)))
+    trial = pair(k_t, (dim,)) * xi + pair(eta_t, (dim,)) * slip
+    strength, ok = _norm(trial, c.touching)
+    over = ok & (strength > cap)
+    scale = jnp.where(over, cap / jnp.where(over, strength, 1.0), 1.0)
+    f_t = jnp.where(pair(c.touching, (dim,)), pair(scale, (dim,)) * trial, 0.0)
+    # sliding: the spring stretches only as far as Coulomb's bound allows
+    slid = (f_t - pair(eta_t, (dim,)) * slip) / pair(jnp.where(k_t > 0, k_t, 1.0), (dim,))
+    xi = jnp.where(pair(over & (k_t > 0), (dim,)), slid, xi)
+    on = jnp.ones_like(c.delta)
+    remember(ctx, src, key, {"xi": xi, "u": slip, "on": on}, c.touching)
+    return f_t
 
 
 def dem_l(ctx, call, args):
@@ -239,15 +335,19 @@ def dem_energy(ctx, call, args):
 
 def register(reg: Registry) -> None:
     """Add ``dem_l``, ``dem_a`` and ``dem_energy`` to ``reg``."""
-    contact = (Neighbours(radius_arg=2, radius_factor=2.0),)
-    signature = "(v, omega, R, m, E, nu, mu[, e])"
+    contact = (
+        Neighbours(radius_arg=2, radius_factor=2.0),
+        PairHistory("dem", (("xi", "vector"), ("u", "vector"), ("on", "scalar")), min_args=9),
+    )
+    signature = "(v, omega, R, m, E, nu, mu[, e[, dt]])"
     reg.register(
         FunctionSpec(
             "dem_l",
-            (7, 8),
+            (7, 8, 9),
             dem_l,
             "soft-sphere contact force: Hertz k delta^(3/2) with Tsuji's dashpot "
-            "eta delta^(1/4) (restitution e) and Coulomb sliding friction mu, d < R_i + R_j",
+            "eta delta^(1/4) (restitution e) and Coulomb sliding friction mu, d < R_i + R_j; "
+            "with dt, Mindlin's tangential spring 8 G* sqrt(R* delta) (Hertz-Mindlin)",
             "interaction",
             "dem_l" + signature,
             kind="special",
@@ -257,7 +357,7 @@ def register(reg: Registry) -> None:
     reg.register(
         FunctionSpec(
             "dem_a",
-            (7, 8),
+            (7, 8, 9),
             dem_a,
             "soft-sphere contact torque (R_i - delta/2) n x F_t of dem_l's friction "
             "(scalar in 2-D, vector in 3-D)",

@@ -16,8 +16,11 @@ An interaction operator sees the neighbourhood of a step through a :class:`PairS
   are neighbours, a gather otherwise).
 
 Operators build per-pair contributions of shape ``(N, K, *t)`` and reduce them with
-:func:`neighbour_sum`. Dense ``(N, K)`` layouts are used throughout (on a CPU they ran about
-4x faster than a sparse pair list with ``segment_sum``).
+:func:`neighbour_sum`. An operator whose spec declares a
+:class:`~operators.requirements.PairHistory` keeps values per pair from step to step with
+:func:`recall` (last step's values on the current pairs) and :func:`remember`. Dense
+``(N, K)`` layouts are used throughout (on a CPU they ran about 4x faster than a sparse
+pair list with ``segment_sum``).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from typing import Any, Protocol
 import jax
 import jax.numpy as jnp
 
-from sfl.ast import Name, Node
+from sfl.ast import Call, Name, Node, to_text
 from sfl.errors import ArgumentProblem
 from sfl.evaluator import Val, canonical_shape
 
@@ -219,3 +222,30 @@ def select_kernel(src: PairSource, val: Val, arg: int) -> Kernel:
             shape=False,
         )
     return kernel
+
+
+# --- per-pair memory ------------------------------------------------------------------------
+
+
+def memory_key(group: str, call: Call) -> str:
+    """The name of the per-pair memory of ``call`` (a function with a ``PairHistory`` of
+    ``group``): calls of one group with the same arguments share it."""
+    return f"{group}({', '.join(to_text(a) for a in call.args)})"
+
+
+def recall(ctx, src: PairSource, key: str) -> dict[str, jax.Array] | None:
+    """The values stored for memory ``key`` at the end of the last step, on the current
+    pairs of ``src``: ``{channel: (N, K, *t)}``, zero for pairs that are new or were not
+    stored; None where the context keeps no memory (initial values, ``sfl.evaluate``:
+    then the operator starts from zero and stores nothing)."""
+    book = getattr(ctx, "pair_memory", None)
+    return None if book is None or not book.has(key) else book.recall(ctx, src, key)
+
+
+def remember(ctx, src: PairSource, key: str, values: dict[str, jax.Array], keep) -> None:
+    """Store ``values`` (``{channel: (N, K, *t)}`` on the pairs of ``src``) for the next
+    step where ``keep`` ``(N, K)`` holds; other pairs are forgotten (they read zero). The
+    last call of a step wins: calls sharing a memory must store the same values."""
+    book = getattr(ctx, "pair_memory", None)
+    if book is not None and book.has(key):
+        book.remember(ctx, src, key, values, keep)

@@ -121,10 +121,11 @@ def test_every_interaction_law_has_an_oracle():
     # kuramoto: here; nbody: tests/physics/test_nbody.py; spring: tests/physics/test_springs.py;
     # md, md_energy: tests/physics/test_lennard_jones.py; dvm: tests/physics/test_dvm.py;
     # sfm: tests/physics/test_sfm.py; neighbors, occlusion: tests/operators/test_cones.py;
-    # dem_l, dem_a, dem_energy: tests/physics/test_dem.py
+    # dem_l, dem_a, dem_energy: tests/physics/test_dem.py (with Mindlin's spring:
+    # tests/physics/test_dem_mindlin.py); collision_handler: tests/operators/test_collision_handler.py
     laws = {n for n, s in REGISTRY.functions.items() if s.category == "interaction"}
     vortex_crowd_cones = {"dvm", "sfm", "neighbors", "occlusion"}
-    dem = {"dem_l", "dem_a", "dem_energy"}
+    dem = {"dem_l", "dem_a", "dem_energy", "collision_handler"}
     assert laws == {"kuramoto", "nbody", "spring", "md", "md_energy"} | vortex_crowd_cones | dem
 
 

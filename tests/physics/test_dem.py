@@ -519,7 +519,7 @@ def test_falling_discs_come_to_rest_in_the_box(box):
         ("dem_l(v, w, R, m, E, nu, v, e)", SFLShapeError, "friction coefficient mu must be"),
         ("dem_l(v, w, R, m, E, nu, mu, v)", SFLShapeError, "the restitution e must be"),
         ("dem_energy(R, v, nu)", SFLShapeError, "Young's modulus E must be a scalar"),
-        ("dem_l(v, w, R, m, E, nu)", SFLArgumentError, "dem_l takes 7 or 8 arguments"),
+        ("dem_l(v, w, R, m, E, nu)", SFLArgumentError, "dem_l takes 7 or 8 or 9 arguments"),
         ("dem_energy(R, E)", SFLArgumentError, "dem_energy takes 3 arguments"),
     ],
 )
