@@ -1,8 +1,12 @@
 # Wind-driven currents in the elliptic shallow lake with SWE-SPH (dissertation section 5.3,
 # case 2, eq. 5.10, figure 5.5): minor and major semi-axes R1 = 1.4 km (x) and R2 = 2.5 km
 # (y), the wind 14.14 m/s along the major axis (y), Manning n = 0.02, alpha = 0.1. The method
-# is cases/swe_lake.yaml's (see its header: depth iteration, eq. 5.4-5.8, Wendland C2 with
-# eta = 2, the lattice sum S0, the wind ramp, fixed dt); only the shore and the bed differ.
+# is cases/swe_lake.yaml's (see its header: depth iteration, eq. 5.4-5.8, Wendland C2, the
+# lattice sum S0, the wind ramp, fixed dt); only the shore and the bed differ, and this
+# scene keeps eta = 2: the square lake went to eta = 3 (issue 13: at eta = 2 the pressure
+# term's lattice-anisotropy shear stress cancelled ~90 % of the wind's torque there and the
+# gyres were 4-5x too slow), and the same error likely slows this lake too (not yet re-run
+# at eta = 3, which needs S0 = 1.0001624693097906 and ~2.5x the run time).
 #
 # Bathymetry: eq. 5.10 is garbled in the available text ("z = 2 10^6 ( x^2 + y^2/2 ) - 2" with
 # the exponent's sign lost); read as 2e-6 (x^2 + y^2/2) - 2 it is dry (z > 0) beyond

@@ -41,9 +41,47 @@
 #     limiter ("the slope-limiter has been omitted" for the lakes): sph_A, in the dam break's
 #     momentum-conserving symmetric form (mean of alpha c H over the pair, m_j/sqrt(b_i b_j));
 #   * Manning n = 0.02; g = 9.81;
-#   * Wendland C2 kernel (Wp52220) with eta = 2 (support 4 dx, ~50 neighbours): with the
-#     cubic spline the lattice is unstable at this neighbour number (pairing: a lake at rest
-#     without wind reached 0.16 m/s within 2000 s); with Wendland C2 it is stable;
+#   * Wendland C2 kernel (Wp52220) with eta = 3 (support 6 dx, ~110 neighbours). With the
+#     cubic spline the lattice is unstable at ~50 neighbours (pairing: a lake at rest
+#     without wind reached 0.16 m/s within 2000 s); with Wendland C2 it is stable. eta = 3,
+#     not 2, because at eta = 2 the gyres are 4-5 times too slow, a discretisation error
+#     (issue 13; 1b at dx = 100 m, 25 h, the last 2 h; benchmarks/validation/lake_budget.py):
+#     the pressure term's pair forces are central, so where the particle arrangement is
+#     anisotropic they carry a shear stress (the "crystallic" layout of the dissertation's
+#     section 5.3), and it is large next to the wind's: the wind's torque on the water is
+#     tau curl(1/b), a surface slope of ~4e-6, while the plain kernel gradient of the depth
+#     has a zeroth-order error of ~(S0 - 1) b/dx = 3e-5 at eta = 2 (S0 - 1 = 1.2e-3; 1.6e-4
+#     at eta = 3). Measured: at eta = 2 the circulation of the time-mean pressure term around
+#     a 1.7 km loop is +0.084 m^2/s^2 against the wind's -0.095 (friction +0.004, diffusion
+#     +0.006), the lattice acts as a solid for the first ~7 h (rms particle displacement 35 m
+#     at 2 h, 26 m at 3 h; kinetic energy 2e-5 m^2/s^2 where the finite-difference solution
+#     has 1.4e-3), and the largest mean speed is 0.029 m/s; the artificial diffusion takes
+#     95 % of the wind's work, nearly all of it from the particle-scale fluctuations. At
+#     eta = 3 the pressure term's share of the torque falls to 22 % and 1b reaches 0.11 m/s,
+#     against 0.12-0.15 m/s of an independent finite-difference solver of the same
+#     equations (benchmarks/validation/lake_fd.py, grid-converged; 0.123 with the diffusion's
+#     shear viscosity alpha c H/16 = 9 m^2/s, 0.148 nearly inviscid). The dissertation
+#     suggests the same remedy (a larger smoothing coefficient n, eq. 5.11). Validation
+#     (docs/validation/lakes.json, dx = 100 m, 25 h, mean of the last 2 h): 1b 0.108 m/s
+#     (was 0.029; finite differences 0.124 at nu = 9.3 m^2/s, 0.148 at 1 m^2/s), 1c 0.063
+#     m/s (was 0.025; 0.126 and 0.172: still half, not understood), 1b's kinetic energy
+#     changes 10 % between the last two 2-h windows (was 31 %; the gridded 2-h mean speed
+#     stays within 0.10-0.11 m/s from 19 h on, the particle-scale noise fluctuates). Open:
+#     the flat lake 1a decays to 1.5e-5 m/s by 13 h, then a particle-scale mode (adjacent
+#     columns sliding past each other along the wind) grows ~3x per hour to 3.4e-3 m/s at
+#     25 h (at eta = 2 a growth from 5e-6 of ~1.7x per hour, mode not checked); not the
+#     time step: with dt = 22.58 s (c dt = dx) it grows the same way, 6.3e-4 m/s at 25 h.
+#     The cost: ~2.3x the pair terms per step, 1.5x fewer steps (dt follows H). Not the cause: the wind
+#     stress (k_v |w|^2 = 4.04e-4 m^2/s^2 is Dean & Dalrymple's, the channel set-up matches
+#     it within 1 %), the Manning term (n^2 g |v| v / b^(4/3), eq. 2.42), the diffusion's
+#     shear viscosity (9 m^2/s slows the finite-difference gyre by only 17 %), the spin-up
+#     time (the finite-difference solution is steady after ~8 h). Not run: dx = 50 m (8x
+#     the cost; at fixed eta the error (S0 - 1) b/dx grows as dx shrinks). Tried and
+#     rejected: the surface gradient in difference form, -g sph_G00(b + z, m, b) (it
+#     removes the error's b-proportional part, 1b reaches
+#     0.12 m/s, but is not conservative: the flat lake 1a, which must stay at rest, gets a
+#     spurious 0.02 m/s mean flow at dx = 200 m); a smaller alpha (0.02: 0.08 m/s and still
+#     growing after 25 h, the pressure term pumping energy into the particle noise);
 #   * closed shores are mirror walls (boundary: symmetric on both axes; the ghosts of the
 #     vector v have its normal component flipped and the tangential kept; a vector field
 #     must not be declared `symmetric: false`, which flips the whole ghost vector once more):
@@ -54,9 +92,9 @@
 #   * semi-implicit Euler (drift, depth, kick) with the fixed dt = cfl eta dx / sqrt(g h_max)
 #     (one lax.scan per frame, differentiable). cfl = 0.5 (c dt/H = 0.5 at the deepest
 #     point; the dam break uses 0.2) to reach the steady state in fewer steps: stable over
-#     the 25 h runs. `nauticle plan --stability` gives the force limit dt <= 5400 s; its
-#     perturbation-growth check reports an infinite factor from the state at rest (not
-#     investigated; possibly the derivative of magnitude(v) at v = 0), so it gives no bound.
+#     the 25 h runs. `nauticle plan --stability --set wy=0` (the lake at rest): a
+#     perturbation grows by x1.038 per step over the first 20 steps, below the x1.1 of an
+#     unstable step (it was infinite while magnitude(v) had a NaN derivative at v = 0).
 # Narrow closed channel: --set dx=50 Ly=400 ab=0 wx=14.14 wy=0 (8 particles across, a flat
 # 2 m bed, the wind along the channel; the mirror walls at y = 0, Ly make the flow 1-D).
 # Lake at rest: --set wy=0.
@@ -82,10 +120,10 @@ simulation:
         - nman: 0.02        # Manning coefficient
         - alpha: 0.1        # artificial diffusion coefficient (eq. 5.8)
         - K: Wp52220        # Wendland C2, 2-D
-        - S0: 1.0012082303036516  # dx^2 sum_j W over the lattice at H = eta dx/sqrt(S0)
-        - eta: 2            # smoothing length over particle spacing, H = eta sqrt(m/b)
-        - csx: Lx/floor(Lx/(3*eta*dx))     # kernel radius 2H <= cell: H may grow ~1.2x
-        - csy: Ly/floor(Ly/(3*eta*dx))
+        - S0: 1.0001624693097906  # dx^2 sum_j W over the lattice at H = eta dx/sqrt(S0)
+        - eta: 3            # smoothing length over particle spacing, H = eta sqrt(m/b)
+        - csx: Lx/max(floor(Lx/(3*eta*dx)), 1)   # kernel radius 2H <= cell: H may grow ~1.2x
+        - csy: Ly/max(floor(Ly/(3*eta*dx)), 1)
         - hmax: 2 + ab
         - cfl: 0.5
         - tol: 1e-10        # depth iteration: relative change of the last pass

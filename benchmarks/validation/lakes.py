@@ -21,6 +21,13 @@ overrides; each run's folder (scene.h5) goes under ``--work`` (outside git), and
   frozen shore particles), the same run length and average, gridded over the water
   particles only (``--mask fl``): two gyres of opposite senses.
 
+Reference: for 1a, 1b, 1c the same equations are solved by finite differences
+(benchmarks/validation/lake_fd.py: C grid, 50 m, the same bed, wind ramp, Manning term and
+free-slip walls) with an eddy viscosity of 1 m^2/s (nearly inviscid) and with the shear
+viscosity of the SPH's artificial diffusion, alpha c H/16; 1b and 1c must reach at least half
+of the latter's largest mean speed (at eta = 2 they reached a fifth: issue 13, the header of
+cases/swe_lake.yaml). Skipped with ``--fast`` or ``--no-reference``.
+
 Steady state: the volume-weighted mean kinetic energy per frame is recorded; the script
 reports its relative change between the last two averaging windows.
 Mass: the volumes m are never assigned (sum m and every m bitwise equal at start and end).
@@ -48,6 +55,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import lake_fd  # noqa: E402  (benchmarks/validation/lake_fd.py: the finite-difference reference)
 from common import machine  # noqa: E402
 
 import nauticle_jax as nj  # noqa: E402
@@ -59,6 +68,38 @@ G, W = 9.81, 14.14
 KV = 1.2e-6 + 2.25e-6 * (1 - 5.6 / W) ** 2  # eq. 5.7, |w| >= 5.6 m/s
 TAU_RHO = KV * W**2  # tau/rho [m^2/s^2]
 LAKES = {"1a": {"ab": 0, "bb": 1}, "1b": {"ab": 1, "bb": 1}, "1c": {"ab": 1, "bb": 2}}
+FD_DX = 50.0  # the finite-difference reference's grid spacing [m] (grid-converged: 100 m gives
+# the same speeds within 1 %)
+
+
+def scene_constant(name: str, path: Path = SCENE) -> float:
+    """A plain numeric constant of the scene file (e.g. eta, S0, alpha)."""
+    import yaml
+
+    case = yaml.safe_load(path.read_text())["simulation"]["case"]["workspace"]["constants"]
+    return float({k: v for entry in case for k, v in entry.items()}[name])
+
+
+def shear_viscosity(dx: float, depth: float = 2.5) -> float:
+    """The kinematic shear viscosity of the scene's artificial diffusion (eq. 5.8) in the
+    continuum limit: alpha c H/16 in 2-D (alpha c H/8 for the sum over all pairs, halved in a
+    shear flow by the approaching-pairs switch of sph_A; measured on the lattice: 0.060 alpha c
+    H at eta = 2), with c = sqrt(g depth) at the mean depth and H = eta dx/sqrt(S0)."""
+    eta, s0, alpha = (scene_constant(k) for k in ("eta", "S0", "alpha"))
+    return alpha * np.sqrt(G * depth) * eta * dx / np.sqrt(s0) / 16.0
+
+
+def fd_reference(case: str, hours: float, average: float, nu: float) -> dict:
+    """The finite-difference solution of the same lake (lake_fd.solve) on a 50 m grid."""
+    t0 = time.perf_counter()
+    ref = lake_fd.solve(case, FD_DX, hours, nu, average=average)
+    return {
+        "dx": FD_DX,
+        "nu": nu,
+        "max_mean_speed": ref["max_mean_speed"],
+        "ke_change": ref["ke_change"],
+        "wall_s": time.perf_counter() - t0,
+    }
 
 
 def scene_command(overrides: dict, scene: Path = SCENE) -> str:
@@ -206,7 +247,15 @@ def summary(rows: list[dict], channel: dict | None) -> dict:
                 "checks": {
                     "gyres": str(r["flow"]["gyre_count"]),
                     "max mean speed [m/s]": f"{r['flow']['max_speed_grid']:.4f}",
-                },
+                }
+                | (
+                    {
+                        "finite differences [m/s]": f"{r['reference'][-1]['max_mean_speed']:.4f}"
+                        f" (nu {r['reference'][-1]['nu']:.1f} m^2/s)"
+                    }
+                    if "reference" in r
+                    else {}
+                ),
             }
         )
     return {
@@ -241,6 +290,10 @@ def acceptance(r: dict) -> dict[str, bool]:
         checks["one gyre"] = len(senses) == 1
     elif case in ("1c", "ellipse"):
         checks["two counter-rotating gyres"] = senses == ["clockwise", "counter-clockwise"]
+    if case in ("1b", "1c") and "reference" in r:
+        checks["max mean speed >= 0.5 x the finite-difference reference's"] = (
+            r["flow"]["max_speed_grid"] >= 0.5 * r["reference"][-1]["max_mean_speed"]
+        )
     return checks
 
 
@@ -254,6 +307,9 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     ap.add_argument("--work", type=Path, default=Path("/tmp/nauticle_lakes"))
     ap.add_argument("--fast", action="store_true", help="coarse and short, for CI (< 60 s)")
+    ap.add_argument(
+        "--no-reference", action="store_true", help="skip the finite-difference reference runs"
+    )
     args = ap.parse_args()
     if args.fast:
         args.dx, args.hours, args.cases = 200.0, 10.0, ["rest", "channel", "1a"]
@@ -297,6 +353,12 @@ def main() -> None:
                 + (" --mask fl" if mask else "")
             )
             r["steady_change"] = steady_change(folder, args.average)
+            if name in LAKES and not args.fast and not args.no_reference:
+                # nearly inviscid, and with the SPH diffusion's shear viscosity
+                r["reference"] = [
+                    fd_reference(name, args.hours, args.average, nu)
+                    for nu in (1.0, shear_viscosity(args.dx))
+                ]
         r["acceptance"] = acceptance(r)
         rows.append(r)
         extra = ""
@@ -306,6 +368,10 @@ def main() -> None:
                 f"{[g['sense'] for g in r['flow']['gyres']]} max mean speed "
                 f"{r['flow']['max_speed_grid']:.4f} m/s (particles {r['flow']['max_speed_particles']:.4f}),"
                 f" KE change over the last windows {r['steady_change']:.2e}"
+            )
+        if "reference" in r:
+            extra += "; finite differences: " + ", ".join(
+                f"nu {q['nu']:.1f} m^2/s {q['max_mean_speed']:.4f} m/s" for q in r["reference"]
             )
         if "setup" in r:
             s = r["setup"]
@@ -342,7 +408,7 @@ def main() -> None:
     keys = ["case", "particles", "steps", "t", "run_s", "unconverged", "mass_exact", "command"]
     with open(args.out / "lakes.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(keys + ["gyres", "max_mean_speed", "setup_error"])
+        w.writerow(keys + ["gyres", "max_mean_speed", "setup_error", "fd_max_mean_speed"])
         for r in rows:
             w.writerow(
                 [r[k] for k in keys]
@@ -350,6 +416,7 @@ def main() -> None:
                     r.get("flow", {}).get("gyre_count", ""),
                     r.get("flow", {}).get("max_speed_grid", ""),
                     r.get("setup", {}).get("relative_error", ""),
+                    r["reference"][-1]["max_mean_speed"] if "reference" in r else "",
                 ]
             )
     print(f"saved {args.out}/lakes.json, .csv, .png")

@@ -75,7 +75,7 @@ def test_lake_at_rest_over_a_sloping_bed_stays_at_rest(tmp_path):
     f = scene.fields(result.state)
     z, b = np.asarray(f["z"]), np.asarray(f["b"])
     assert len(speeds) == 6 and float(result.state.time) == pytest.approx(21600)
-    assert np.ptp(z) > 0.9  # the bed slopes by ~1 m
+    assert np.ptp(z) > 0.89  # the bed slopes by 0.9 m between the outer particle rows
     assert max(speeds) < 1e-8
     np.testing.assert_allclose(b + z, 0.0, atol=1e-9)
     assert sum(result.unconverged.values()) == 0
@@ -103,5 +103,5 @@ def test_flat_lake_1a_has_no_circulation(tmp_path):
     scene, result, m0, speeds = run(tmp_path, "1a", **over)
     ff = flowfield.flowfield(tmp_path / "1a", average_from=36000 - 7200)
     assert ff.gyres == []
-    assert max(speeds[-9:]) < 5e-3  # the wind-driven gyres of 1b/1c reach ~0.03 m/s
+    assert max(speeds[-9:]) < 5e-3  # the wind-driven gyres of 1b/1c reach ~0.1 m/s
     assert ff.max_speed_grid < 1e-3
