@@ -5,16 +5,29 @@ per second.
    with a splitter and a merger whose conditions select nobody (the particle count stays
    the same), once with ``particle_system.capacity`` equal to the particle count and once
    with the default slots (twice the particles: room to split every particle once); and
-   with both blocks active (every step about 0.2 % of the particles split into 6 and 1 %
-   start a triplet merge, on the fields ``hh``/``mm`` that the SPH equations do not read: a
-   cost measurement, not a physical scene). Median frame time side by side in one process,
-   the ratio to the plain scene, and the splits and merges per second of the active run.
-2. The merge step of cases/frozen_taylor_green_merging.yaml (every particle a candidate,
+   with both blocks active (in an active step about 0.2 % of the particles split into 6 and
+   1 % start a triplet merge, on the fields ``hh``/``mm`` that the SPH equations do not read:
+   a cost measurement, not a physical scene), once in every step (the original's schedule)
+   and once in every 10th step (the schedule of cases/taylor_green_refined.yaml and
+   cases/dam_break_refined.yaml). Median frame time side by side in one process, the ratio
+   to the plain scene, and the splits and merges per second of the active runs. A step
+   that changes the particles also rebuilds the neighbour list, which costs about three
+   plain steps here; that rebuild is most of the cost of an active step. A stress test, not
+   the figure for users: the SPH sums take the constant mass, so every daughter counts as a
+   whole particle, the flow is disturbed, and the skin test rebuilds the list about three
+   times as often as in the plain scene (13 rebuilds in a 33-step frame against 3).
+2. The scene users run, cases/taylor_green_refined.yaml (split 1 -> 4 inside a square,
+   triplet merging outside, the blocks gated by ``every``, a parameter): from one state
+   after ``--refined-warm`` of simulated time, the cost per step with the blocks idle
+   (``every`` = 1e9: the same particles, conditions evaluated, nobody acts), at the scene's
+   own ``every`` = 10 and at ``every`` = 1, one compiled frame for all three: the ratio is
+   what refinement adds at the same particle count (the issue's target: at most 1.5).
+3. The merge step of cases/frozen_taylor_green_merging.yaml (every particle a candidate,
    partners searched within 0.5, ~1,600 neighbours per particle): merges per second.
 
-    python benchmarks/apr_cost.py [--n 50] [--repeats 5]
+    python benchmarks/apr_cost.py [--n 50] [--repeats 5] [--out FILE]
 
-Prints a table and saves benchmarks/results/apr_cost.json.
+Prints a table and saves benchmarks/results/apr_cost.json (or ``--out``).
 """
 
 from __future__ import annotations
@@ -24,6 +37,7 @@ import sys
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median_time, save
@@ -35,6 +49,7 @@ from nauticle_jax.scene import Scene
 ROOT = Path(__file__).resolve().parents[1]
 TGV = ROOT / "cases" / "taylor_green.yaml"
 FROZEN = ROOT / "cases" / "frozen_taylor_green_merging.yaml"
+REFINED_TGV = ROOT / "cases" / "taylor_green_refined.yaml"
 
 BLOCKS = """  splitter:
     condition: {split}
@@ -47,6 +62,7 @@ BLOCKS = """  splitter:
 """
 IDLE = {"split": "0", "merge": "0"}
 ACTIVE = {"split": "lt(rand(0,1), 0.002)", "merge": "lt(rand(0,1), 0.01)"}
+EVERY_10 = {key: f"and({value}, eq(mod(nstep, 10), 0))" for key, value in ACTIVE.items()}
 
 
 def tgv_text(n: int, refinement: dict | None, capacity: int | None) -> str:
@@ -60,6 +76,12 @@ def tgv_text(n: int, refinement: dict | None, capacity: int | None) -> str:
         text = text.replace(
             "  parameter_space:\n", BLOCKS.format(**refinement) + "  parameter_space:\n"
         )
+    if refinement is not None and any("nstep" in v for v in refinement.values()):
+        text = text.replace("        - T: 0\n", "        - T: 0\n        - nstep: 0\n")
+        text = text.replace(
+            "      - clock: T=T+dt\n", "      - clock: T=T+dt\n      - count: nstep=nstep+1\n"
+        )
+        assert "nstep=nstep+1" in text
     if capacity is not None:
         text = text.replace(
             "          gip_dist: dx|dx\n",
@@ -113,18 +135,86 @@ def merge_rate(repeats: int) -> dict:
     }
 
 
+def refined_cost(path: Path, warm: float, frame: float, repeats: int) -> dict:
+    """A refined scene (a splitter and a merger gated by ``eq(mod(nstep, every), 0)``, with
+    ``every`` a constant, so a parameter) stepped from one state after ``warm`` of simulated
+    time: frames of length ``frame`` with ``every`` = a billion (the blocks evaluate their
+    conditions but never act: the same particles at the same cost otherwise), the scene's
+    own ``every`` and 1 (the original's schedule), one compiled frame for all three."""
+    scene = Scene(case_from_text(path.read_text(), file=path))
+    program = scene.program
+    every_step = {**scene.params, "every": jnp.ones_like(scene.params["every"])}
+
+    def fitted(params, state, t0, t1):
+        """``state`` with a neighbour list big enough for the frame t0 -> t1 (as the runner
+        does after an overflow), and the frame's result."""
+        for _ in range(4):
+            out = FrameRunner(program).run_frame(params, state, t0, t1)
+            if not out.overflow:
+                return state, out
+            fields = program.all_fields(params, state)
+            state = program.interactions.reallocate(state, fields, out.state)
+        raise SystemExit(f"{path.name}: the neighbour list keeps overflowing")
+
+    _, warmed = fitted(scene.params, scene.state, 0.0, warm)
+    # room for the busiest variant (every step), so that one compiled frame serves all three
+    state, _ = fitted(every_step, warmed.state, warm, warm + frame)
+    runner = FrameRunner(program)
+    own = float(scene.params["every"])
+    alive = int(jnp.sum(state.alive)) if state.alive is not None else scene.plan.n
+    rows = {}
+    for label, every in (("idle", 1e9), (f"every {own:g} steps", own), ("every step", 1.0)):
+        params = {**scene.params, "every": jnp.asarray(every, scene.params["every"].dtype)}
+
+        def one(params=params):
+            out = runner.run_frame(params, state, warm, warm + frame)
+            jax.block_until_ready(out.state)
+            return out
+
+        first = one()  # compiles once, for the first variant
+        med, times = median_time(one, repeats)
+        counters = {k: int(v) for k, v in first.state.counters.items()}
+        before = {k: int(v) for k, v in state.counters.items()}
+        merges = counters.get("merged", 0) - before.get("merged", 0)
+        rows[label] = {
+            "every": every,
+            "steps_per_frame": first.steps,
+            "merges": merges,
+            "particles_after": int(jnp.sum(first.state.alive)),
+            "overflow": bool(first.overflow),
+            "frame_seconds_median": med,
+            "frame_seconds": times,
+            "milliseconds_per_step": med / first.steps * 1e3,
+        }
+    base = rows["idle"]["milliseconds_per_step"]
+    for row in rows.values():
+        row["ratio_to_idle"] = row["milliseconds_per_step"] / base
+    return {
+        "scene": str(path.relative_to(ROOT)),
+        "warm_time": warm,
+        "frame_time": frame,
+        "particles": alive,
+        "slots": scene.program.n,
+        "variants": rows,
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--frame-time", type=float, default=0.01)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--refined-warm", type=float, default=0.1, help="simulated time first")
+    ap.add_argument("--refined-frame", type=float, default=0.01)
+    ap.add_argument("--out", type=Path, default=None, help="result file (default: results/)")
     args = ap.parse_args()
     particles = args.n * args.n
     variants = {
         "plain": tgv_text(args.n, None, None),
         "idle blocks, slots = particles": tgv_text(args.n, IDLE, particles),
         "idle blocks, default slots": tgv_text(args.n, IDLE, None),
-        "active blocks, default slots": tgv_text(args.n, ACTIVE, None),
+        "active blocks, every step": tgv_text(args.n, ACTIVE, None),
+        "active blocks, every 10th step": tgv_text(args.n, EVERY_10, None),
     }
     rows = {}
     for name, text in variants.items():
@@ -145,13 +235,25 @@ def main() -> None:
             f"{row['ratio_to_plain']:6.2f} {row['merges_per_second']:9.0f} "
             f"{row['daughters_per_second']:12.0f}"
         )
+    refined = refined_cost(REFINED_TGV, args.refined_warm, args.refined_frame, args.repeats)
+    print(
+        f"{refined['scene']}: {refined['particles']} particles after t = {args.refined_warm:g}, "
+        f"frames of {args.refined_frame:g}"
+    )
+    print(f"{'variant':32s} {'ms/step':>8s} {'ratio':>6s} {'merges':>7s} {'particles':>9s}")
+    for name, row in refined["variants"].items():
+        print(
+            f"{name:32s} {row['milliseconds_per_step']:8.1f} {row['ratio_to_idle']:6.2f} "
+            f"{row['merges']:7d} {row['particles_after']:9d}"
+        )
     merges = merge_rate(args.repeats)
     print(
         f"merge step of the frozen vortex: {merges['merges_in_step']} merges of "
         f"{merges['particles']} particles in {merges['step_seconds_median'] * 1e3:.1f} ms "
         f"({merges['merges_per_second']:,.0f} merges/s)"
     )
-    path = save("apr_cost", {"n": args.n, "tgv": rows, "merge": merges})
+    payload = {"n": args.n, "tgv": rows, "refined": refined, "merge": merges}
+    path = save("apr_cost", payload, args.out)
     print(f"saved {path}")
 
 

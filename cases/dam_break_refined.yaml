@@ -53,6 +53,32 @@
 # experiment 2.44) and its plateau over t* in [3, 5] is 0.67 rho g H (20: 0.75, 40: 0.67,
 # experiment 0.72); the impact peak (~1.3 rho g H at t* = 2.8) is well below both uniform
 # runs' (~2.3).
+# The low peak (experiments from a checkpoint at t* = 2.2, sensor 1 filtered as the script,
+# peak before t* = 3): not the splitting lag (every 1: 1.35, every 5: 1.29), not the probe
+# (every step sampled and filtered alike in all runs; its radius 2 hf is the H/dx = 40 run's,
+# 2 h0 gives less, 1.1; the value is the walls' extrapolated pressure in every run), not the
+# time step or the h/mf machinery (this scene with both splitters off: 2.45, uniform H/dx 20:
+# 2.31), not the daughters' rotation (pi/4, lattice-aligned: 1.21), and the jet arrives as
+# in the uniform H/dx = 20 run (front and zone speeds alike). Any resolution change at the
+# corner lowers it: zone walls split with the fluid kept coarse 1.50, fluid split with the
+# walls kept coarse 1.36 (1.64 later, at t* = 2.95). The split daughters are over-packed for the volume m/rho they
+# carry: sum_j (m_j/rho_j) W_ij over the zone's fluid has median 1.10-1.15 and 90th percentile
+# 1.31-1.43 (uniform H/dx 40: 0.94-0.98 and <= 1.02), already at the first splits, with any
+# rotation: the fixed +-dx/4 pattern fits a lattice parent (1.005) but not the jet's distorted
+# coarse particles (parents 0.95, daughters 1.10, 90th percentile 1.34). Their density,
+# copied from the parent (features 5.2), does not see it (1 % of density is 4 rho g H), so at
+# the impact more fluid crowds into the corner (13-21 fine particles in the 3 x 3 cm box
+# against 11-15 at H/dx 40) at a lower pressure (fluid there at most ~3 rho g H against
+# ~5), and after it fluid particles enter the zone's walls (3-4 mm by t* = 3.05; 26 mm with the
+# pi/4 rotation; the uniform runs: none). Spreading the fluid's daughters wider (offset
+# 0.45 dx instead of dx/(2 sqrt 2) = 0.354 dx, eps = 0.3, the walls' lattice kept) lowers the
+# jet daughters' over-packing (the checkpoint's particles split offline: median 1.04, 90th
+# percentile 1.25) and the peak rises to 2.1 at t* = 2.74, fluid entering the walls at most
+# briefly (about one particle near t* = 2.85): the packing is the cause. The packing criterion
+# is flat (a lattice parent: best at 0.354 dx; the run's coarse bulk: 0.43-0.5 dx; the jet:
+# ~0.5 dx), so the scene keeps the lattice offset rather than pick one after seeing the peak;
+# open: a split that follows the parent's local spacing, or a relaxation after the split,
+# and then the full validation run.
 simulation:
   case:
     workspace:
