@@ -179,7 +179,7 @@ def cmd_report(args) -> int:
     out = Path(args.out)
     runs = None
     if args.run:
-        runs = report.run_scripts(out, args.fast)
+        runs = report.run_scripts(out, args.fast, jobs=args.jobs)
     elif not out.is_dir():
         raise SystemExit(f"error: {out} does not exist (give --run to make the results first)")
     path = report.render(out, runs)
@@ -537,6 +537,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--run", action="store_true", help="run the validation scripts first (source checkout)"
     )
     p.add_argument("--fast", action="store_true", help="with --run: the short ladder (for CI)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="with --run: scripts run at once (default %(default)s; more share the cores and "
+        "inflate each row's wall time)",
+    )
     p.set_defaults(func=cmd_report)
     return parser
 

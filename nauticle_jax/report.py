@@ -15,7 +15,7 @@ scene's acceptance checks) and a work-precision plot (error against wall time, l
 ``report_NAME.png``; with a compile-time column when rows give ``compile_s``, and the
 particle-steps per second then of the time after compiling). :func:`run_scripts` runs the
 scripts first (``nauticle report --run``; ``--fast`` passes ``--fast`` to each: a short
-resolution ladder for CI).
+resolution ladder for CI; ``--jobs N`` runs N at once).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import math
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,8 +38,15 @@ def scripts(root: Path = ROOT) -> list[Path]:
     return [p for p in found if p.is_file() and not p.name.startswith("_")]
 
 
-def run_scripts(out: Path, fast: bool, root: Path = ROOT, log=print) -> list[dict]:
-    """Run every validation script with ``--out out`` (and ``--fast``): name, exit code, time."""
+def run_scripts(out: Path, fast: bool, root: Path = ROOT, log=print, jobs: int = 1) -> list[dict]:
+    """Run every validation script with ``--out out`` (and ``--fast``): name, exit code, time.
+
+    ``jobs`` scripts run at once (subprocesses; the list keeps the report order). With more
+    than one they share the cores, so each row's wall time is inflated: the committed report
+    is made with ``jobs = 1``.
+    """
+    if jobs < 1:
+        raise ValueError(f"jobs must be at least 1; got {jobs}")
     found = scripts(root)
     if not found:
         raise FileNotFoundError(
@@ -46,22 +54,31 @@ def run_scripts(out: Path, fast: bool, root: Path = ROOT, log=print) -> list[dic
             "a source checkout of nauticle-jax (the report of existing results works anywhere)"
         )
     out.mkdir(parents=True, exist_ok=True)
-    done = []
-    for script in found:
-        if fast and '"--fast"' not in script.read_text():
-            log(f"skipping {script.relative_to(root)}: it has no fast mode")
-            done.append({"script": script.name, "returncode": None, "seconds": 0.0})
-            continue
+    suffix = " --fast" if fast else ""
+
+    def run_one(script: Path) -> dict:
         cmd = [sys.executable, str(script), "--out", str(out)] + (["--fast"] if fast else [])
-        log(f"running {script.relative_to(root)}{' --fast' if fast else ''} ...")
+        log(f"running {script.relative_to(root)}{suffix} ...")
         started = time.perf_counter()
         proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True)
         seconds = time.perf_counter() - started
         (out / f"{script.stem}.log").write_text(proc.stdout + proc.stderr)
-        done.append({"script": script.name, "returncode": proc.returncode, "seconds": seconds})
         state = "ok" if proc.returncode == 0 else f"FAILED (exit {proc.returncode})"
-        log(f"  {state} in {seconds:.0f} s; log in {out / (script.stem + '.log')}")
-    return done
+        log(f"  {script.stem}: {state} in {seconds:.0f} s; log in {out / (script.stem + '.log')}")
+        return {"script": script.name, "returncode": proc.returncode, "seconds": seconds}
+
+    done: dict[Path, dict] = {}
+    runnable = []
+    for script in found:
+        if fast and '"--fast"' not in script.read_text():
+            log(f"skipping {script.relative_to(root)}: it has no fast mode")
+            done[script] = {"script": script.name, "returncode": None, "seconds": 0.0}
+        else:
+            runnable.append(script)
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        for script, result in zip(runnable, pool.map(run_one, runnable)):
+            done[script] = result
+    return [done[script] for script in found]
 
 
 def collect(folder: Path) -> list[tuple[str, dict]]:

@@ -72,3 +72,36 @@ def test_a_bar_in_a_check_name_or_value_is_escaped(tmp_path):
     assert main(["report", "--out", str(tmp_path)]) == 0
     text = (tmp_path / "report.md").read_text()
     assert "| max \\|P\\| |" in text and "| 1e-14 \\| ok |" in text
+
+
+def test_scripts_run_in_parallel_keep_the_report_order_and_their_exit_codes(tmp_path):
+    root = tmp_path / "checkout"
+    (root / "benchmarks" / "validation").mkdir(parents=True)
+    body = (
+        "import sys, time\n"
+        "args = sys.argv[1:]  # --out DIR [--fast]\n"
+        "time.sleep({sleep})\n"
+        "open(args[1] + '/{name}.txt', 'w').write(' '.join(args[2:]))\n"
+        "sys.exit({code})\n"
+    )
+    scenes = {"tgv_accuracy": (0.4, 0), "a_slow": (2.0, 3), "b_quick": (0.0, 0)}
+    for name, (sleep, code) in scenes.items():
+        folder = root / "benchmarks" / ("" if name == "tgv_accuracy" else "validation")
+        text = body.format(sleep=sleep, name=name, code=code) + '# "--fast"\n'
+        (folder / f"{name}.py").write_text(text)
+    (root / "benchmarks" / "validation" / "c_no_fast.py").write_text("raise SystemExit(9)\n")
+    out = tmp_path / "out"
+    lines: list[str] = []
+    done = report.run_scripts(out, fast=True, root=root, log=lines.append, jobs=2)
+    assert [d["script"] for d in done] == [
+        "tgv_accuracy.py",
+        "a_slow.py",
+        "b_quick.py",
+        "c_no_fast.py",
+    ]
+    assert [d["returncode"] for d in done] == [0, 3, 0, None]  # c_no_fast has no fast mode
+    assert (out / "b_quick.txt").read_text() == "--fast"
+    assert any("a_slow: FAILED (exit 3)" in line for line in lines)
+    # two at a time: b_quick started while a_slow still ran, so it ended first
+    ends = [line.split(":")[0].strip() for line in lines if " in " in line and "log in" in line]
+    assert ends.index("b_quick") < ends.index("a_slow")
