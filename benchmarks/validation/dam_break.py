@@ -20,7 +20,7 @@ Runs ``cases/dam_break.yaml`` at each ``--nH`` (particles over the column height
 Prints a table and writes ``docs/validation/dam_break.json`` (numbers, wall times, the
 command), ``dam_break.csv`` (one row per run) and ``dam_break.png`` (sensor 1 and the fronts).
 
-    python benchmarks/validation/dam_break.py [--nH 20 40] [--out docs/validation]
+    python benchmarks/validation/dam_break.py [--nH 40 60] [--out docs/validation]
 
 ``--set NAME=VALUE`` (repeatable) overrides a constant of the scene in every run, for the
 diagnostics its header quotes (e.g. ``--set noslip=0``: free-slip walls; ``--set alpha=0.01``);
@@ -266,7 +266,7 @@ def plot(lob: list[tuple[dict, dict]], mm: list[tuple[dict, dict]], path: Path) 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--nH", type=int, nargs="+", default=[20, 40])
+    ap.add_argument("--nH", type=int, nargs="+", default=[40, 60])
     ap.add_argument("--fast", action="store_true", help="H/dx = 10 and 14 only (for CI)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
