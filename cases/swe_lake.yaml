@@ -68,7 +68,13 @@
 #     between the last two 2-h windows. The previous commit's run of the same scene gave
 #     0.108 and 0.063 m/s: the final state depends on round-off (the summation order
 #     changed in between), because it is not the gyres' first steady state but what is
-#     left after they weakened. In that run (benchmarks/validation/lake_modes.py RUN_DIR
+#     left after they weakened. Run on to 50 h (docs/validation/lakes_1c_50h.json, python
+#     benchmarks/validation/lakes.py --dx 100 --hours 50 --cases 1c --no-reference --name
+#     lakes_1c_50h --out docs/validation) 1c does not become steady but statistically
+#     stationary: from 26 to 50 h its kinetic energy per unit mass fluctuates about 1.0e-3
+#     m^2/s^2 (0.61-1.33e-3, the 10-25 h mean 1.13e-3; the 2-h means 0.72-1.19 of their
+#     average), and the last 2 h still show two counter-rotating gyres, 0.084 m/s (KE change
+#     1.6 % between the last two windows, by chance). In that run (benchmarks/validation/lake_modes.py RUN_DIR
 #     prints each frame's streamfunction psi, mirror asymmetry and particle-scale noise)
 #     both first reach the reference's strength, 1b psi = -73 m^2/s at 12 h (finite
 #     differences -74 at nu = 9.3 m^2/s), 1c +-48 m^2/s and 0.14-0.15 m/s at 8-10 h (finite

@@ -34,7 +34,8 @@ Mass: the volumes m are never assigned (sum m and every m bitwise equal at start
 
 Writes ``<out>/lakes.json`` (numbers, commands, machine, a ``summary`` for ``nauticle
 report``), ``lakes.csv`` and the figures ``lakes_<case>.png`` (flowfield: bed + arrows,
-vorticity + streamlines + gyre centres) and ``lakes_channel.png`` (the set-up profile).
+vorticity + streamlines + gyre centres) and ``lakes_channel.png`` (the set-up profile);
+``--name NAME`` puts NAME in place of ``lakes`` in every file name.
 
     python benchmarks/validation/lakes.py [--dx 50] [--hours 25] [--out docs/validation]
     python benchmarks/validation/lakes.py --fast     # CI: rest, channel, 1a; coarse, short
@@ -218,7 +219,7 @@ def plot_channel(ch: dict, lx: float, path: Path) -> None:
     plt.close(fig)
 
 
-def summary(rows: list[dict], channel: dict | None) -> dict:
+def summary(rows: list[dict], channel: dict | None, name: str = "lakes") -> dict:
     """The ``nauticle report`` summary: the channel's slope error; the lakes' gyres, speeds."""
     out = []
     if channel is not None:
@@ -258,13 +259,18 @@ def summary(rows: list[dict], channel: dict | None) -> dict:
                 ),
             }
         )
+    cases = [r["case"] for r in rows]
+    shown = (
+        "1c" if "1c" in cases else next((c for c in cases if c not in ("rest", "channel")), None)
+    )
+    title = "Wind-driven currents in shallow lakes (SWE-SPH; dissertation figures 5.3-5.5)"
     return {
-        "title": "Wind-driven currents in shallow lakes (SWE-SPH; dissertation figures 5.3-5.5)",
+        "title": title if name == "lakes" else f"{title}: {name}",
         "reference": "set-up slope tau/(rho g h) of a closed channel (validation.md section 5); "
         "gyre counts 0/1/2 of lakes 1a/1b/1c (dissertation section 5.3)",
         "metric": "|relative error| of the channel's set-up slope",
         "rows": out,
-        "figure": "lakes_1c.png",
+        "figure": None if shown is None else f"{name}_{shown}.png",
     }
 
 
@@ -306,6 +312,9 @@ def main() -> None:
     ap.add_argument("--ellipse-dx", type=float, default=200.0, help="elliptic lake spacing [m]")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     ap.add_argument("--work", type=Path, default=Path("/tmp/nauticle_lakes"))
+    ap.add_argument(
+        "--name", default="lakes", help="result files NAME.json, NAME.csv, NAME_<case>.png"
+    )
     ap.add_argument("--fast", action="store_true", help="coarse and short, for CI (< 60 s)")
     ap.add_argument(
         "--no-reference", action="store_true", help="skip the finite-difference reference runs"
@@ -340,13 +349,13 @@ def main() -> None:
         if name == "channel":
             r["setup"] = channel_slope(folder, args.average)
             args.out.mkdir(parents=True, exist_ok=True)
-            plot_channel(r["setup"], 2000.0, args.out / "lakes_channel.png")
+            plot_channel(r["setup"], 2000.0, args.out / f"{args.name}_channel.png")
             channel = r
         elif name != "rest":
             mask = "fl" if name == "ellipse" else None
             ff = flowfield.flowfield(folder, average_from=r["t"] - args.average, mask=mask)
             args.out.mkdir(parents=True, exist_ok=True)
-            flowfield.plot(ff, args.out / f"lakes_{name}.png", title=f"lake {name}")
+            flowfield.plot(ff, args.out / f"{args.name}_{name}.png", title=f"lake {name}")
             r["flow"] = ff.summary()
             r["flowfield_command"] = (
                 f"nauticle flowfield {folder} --average-from {r['t'] - args.average:g}"
@@ -402,11 +411,11 @@ def main() -> None:
         "tau_over_rho": TAU_RHO,
         "kv": KV,
         "runs": rows,
-        "summary": summary(rows, channel),
+        "summary": summary(rows, channel, args.name),
     }
-    (args.out / "lakes.json").write_text(json.dumps(payload, indent=2) + "\n")
+    (args.out / f"{args.name}.json").write_text(json.dumps(payload, indent=2) + "\n")
     keys = ["case", "particles", "steps", "t", "run_s", "unconverged", "mass_exact", "command"]
-    with open(args.out / "lakes.csv", "w", newline="") as fh:
+    with open(args.out / f"{args.name}.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(keys + ["gyres", "max_mean_speed", "setup_error", "fd_max_mean_speed"])
         for r in rows:
@@ -419,7 +428,7 @@ def main() -> None:
                     r["reference"][-1]["max_mean_speed"] if "reference" in r else "",
                 ]
             )
-    print(f"saved {args.out}/lakes.json, .csv, .png")
+    print(f"saved {args.out}/{args.name}.json, .csv, .png")
     if not all(all(r["acceptance"].values()) for r in rows):
         sys.exit(1)
 
