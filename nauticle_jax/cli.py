@@ -36,6 +36,17 @@ def _parse_sets(items: list[str] | None) -> dict[str, str]:
     return out
 
 
+def _positive_int(text: str) -> int:
+    """An argparse type: a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
 def _load(args):
     from .scene import load
 
@@ -539,7 +550,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fast", action="store_true", help="with --run: the short ladder (for CI)")
     p.add_argument(
         "--jobs",
-        type=int,
+        type=_positive_int,
         default=1,
         help="with --run: scripts run at once (default %(default)s; more share the cores and "
         "inflate each row's wall time)",

@@ -105,3 +105,13 @@ def test_scripts_run_in_parallel_keep_the_report_order_and_their_exit_codes(tmp_
     # two at a time: b_quick started while a_slow still ran, so it ended first
     ends = [line.split(":")[0].strip() for line in lines if " in " in line and "log in" in line]
     assert ends.index("b_quick") < ends.index("a_slow")
+
+
+def test_jobs_below_one_is_a_usage_error(capsys):
+    try:
+        main(["report", "--run", "--jobs", "0"])
+    except SystemExit as exc:
+        assert exc.code == 2
+    else:
+        raise AssertionError("expected a usage error")
+    assert "expected a whole number >= 1, got '0'" in capsys.readouterr().err
