@@ -19,7 +19,8 @@ EXIT_INPUT = 2
 EXIT_INTERRUPTED = 130
 
 
-def _parse_sets(items: list[str] | None) -> dict[str, str]:
+def parse_sets(items: list[str] | None) -> dict[str, str]:
+    """``--set NAME=VALUE`` items as {NAME: VALUE} (text; a CaseError names a bad item)."""
     from .errors import CaseError
 
     out = {}
@@ -50,7 +51,7 @@ def _positive_int(text: str) -> int:
 def _load(args):
     from .scene import load
 
-    return load(args.scene, overrides=_parse_sets(args.set), precision=args.precision)
+    return load(args.scene, overrides=parse_sets(args.set), precision=args.precision)
 
 
 class _Progress:

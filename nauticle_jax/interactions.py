@@ -363,11 +363,11 @@ class Interactions:
         """What a checkpoint keeps of the state's list (host arrays): the reference positions
         and alive mask of its last build and its sizes (K, G, cell capacity or -1)."""
         nl = state.neighbours
-        cells = -1 if nl.cell_capacity is None else nl.cell_capacity
+        k, g, cells = self.sizes(state)
         return {
             "reference": np.asarray(nl.reference),
             "alive": np.asarray(nl.alive),
-            "sizes": np.asarray([nl.capacity, nl.ghost_capacity, cells], np.int64),
+            "sizes": np.asarray([k, g, -1 if cells is None else cells], np.int64),
         }
 
     def sizes(self, state: State) -> tuple[int, int, int | None]:

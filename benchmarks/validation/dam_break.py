@@ -43,6 +43,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from common import machine  # noqa: E402
 
 import nauticle_jax as nj  # noqa: E402
+from nauticle_jax.cli import parse_sets  # noqa: E402
+from nauticle_jax.errors import CaseError  # noqa: E402
 
 SCENE = ROOT / "cases" / "dam_break.yaml"
 DATA = Path(__file__).resolve().parent / "data" / "lobovsky2014"  # see data/README.md
@@ -271,11 +273,10 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     args = ap.parse_args()
-    for item in args.set:
-        name, _, value = item.partition("=")
-        if not name or not value:
-            ap.error(f"--set expects NAME=VALUE, got {item!r}")
-        EXTRA[name.strip()] = value.strip()
+    try:
+        EXTRA.update(parse_sets(args.set))
+    except CaseError as err:
+        ap.error(str(err))
     if args.fast:
         args.nH = [10, 14]
     lob = [lobovsky(n) for n in args.nH]
