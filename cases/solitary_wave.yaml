@@ -22,18 +22,25 @@
 # c/sqrt(gH) against amplitude A/H, compared with c1 = 1 + A/2H (KdV) and c2 = c1 - 3A^2/20H^2
 # (Laitone), with the dissertation's moving average (0.1 s) and central differences (±0.1 s),
 # run with Lc = 5 and measured from 2 m past the gate to 1.5 m before the far wall (the
-# dissertation: 4-9 m past the gate of a 10 m channel). Measured (cfac = 20, crest tracker
-# xh/eta; sigma_II, sigma_I: RMS deviations from c2 and c1 over c0; bias_II: mean of c - c2):
-#   H' = 0.24, H/dx = 8/10/13/15: A/H 0.29/0.33/0.36/0.40, sigma_II 0.050/0.027/0.012/0.010
-#     (bias_II +0.043/+0.021/+0.005/+0.005; sigma_I 0.041/0.019/0.019/0.022): decreasing at
-#     every step of resolution, and closer to c2 than to c1 from H/dx = 13 (c1 at 8 and 10,
-#     where the over-damped wave runs fast).
-#   H' = 0.17, H/dx = 8/10/13/15: A/H 0.13/0.16/0.14/0.17, sigma_II 0.052/0.032/0.033/0.019
-#     (bias_II -0.032/-0.029/-0.002/-0.015): falls from 8 to 15 but not from 10 to 13 (by
-#     0.001, within its scatter). This crest is only 1-2.5 dx high; c1 and c2 differ by
-#     0.003 c0 there, and sigma_II is mostly scatter (+-0.05 c0 from one 0.1 s point to the
-#     next: the cap centroid wobbles by 2-4 mm rms about a straight x(t) over the window,
-#     less than dx), not bias.
+# dissertation: 4-9 m past the gate of a 10 m channel). Each point of the ladder is two
+# realisations (jit = 1e-3, rseed = 1 and 2) pooled: one run's sigma_II is mostly scatter that
+# depends on round-off (at H' = 0.17, H/dx = 10: 0.017-0.024 for three seeds, 0.032-0.041 for
+# three unjittered runs that differ only in the frame length or in the compiled program).
+# Measured (cfac = 20, crest tracker xh/eta; sigma_II, sigma_I: RMS deviations from c2 and c1
+# over c0, pooled; bias_II: mean of c - c2; +-: the standard error over the two seeds):
+#   H' = 0.24, H/dx = 8/10/13/15: A/H 0.28/0.32/0.35/0.38 (2.2/3.2/4.5/5.8 dx), sigma_II
+#     0.050/0.028/0.021/0.014 (+-0.0003/0.0015/0.0003/0.002), bias_II +0.048/+0.026/+0.017/
+#     +0.010, sigma_I 0.040/0.014/0.014/0.018: decreasing at every step of resolution; the
+#     over-damped wave runs fast, closer to c1 than to c2 up to H/dx = 13 and to c2 at 15.
+#   H' = 0.17, H/dx = 8/10/13/15: A/H 0.12/0.16/0.14/0.16 (1.0/1.6/1.8/2.4 dx), sigma_II
+#     0.041/0.019/0.016/0.018 (+-0.005/0.0015/0.002/0.003), bias_II -0.018/-0.006/+0.007/
+#     +0.005: falls from 8 to 10 and then stays at 0.016-0.019, within its standard error; at
+#     13 and 15 the speeds lie below c2 early in the window and above it late (the wave still
+#     forming near the gate, the raised water ahead near the far wall, below), not at random.
+#     This crest is only 1-2.5 dx high, and c1 and c2 differ by 0.003 c0 there.
+#   Unjittered (jit = 0, the lattice start; one run each, earlier): H' = 0.24 0.050/0.027/
+#     0.012/0.010, H' = 0.17 0.052/0.032/0.033/0.019, the crest slower (H' = 0.17, H/dx =
+#     10: bias_II -0.027 to -0.030 in all three lattice runs, -0.003 to -0.017 jittered).
 #   The dissertation's sigma_II (H/dx = 52-105): 0.002-0.012.
 # What limits the measurement (runs with Lc = 3 and 5; the channel length does not change the
 # wave before the end: Lc = 3 and 5 agree to 0.02 in A/H over 1-2.3 m past the gate):
@@ -60,13 +67,14 @@
 #     = 20 -> 40 change of the speed deficit was the dissipation's, not the compressibility's
 #     (halving dt changed the deficit by 0.3 %).
 #   - the dissertation's highest-particle tracker jumps between surface particles a few dx
-#     apart (and to other crests): sigma_II 0.036-0.106, 1.4-3.5x the centroid's (0.24: 0.106/
-#     0.061/0.037/0.036). Least-squares slopes over the same samples instead of central
-#     differences change the centroid's sigma_II by < 0.002.
-# Cost (2 shared CPU cores, load 1-10, so +-2x): Lc = 5, H/dx = 8: ~3200 particles, 17761
-# steps, 145-160 s; 10: ~5000, 22191 steps, 190-320 s; 13: ~8400, 28861 steps, 500-750 s;
-# 15: 11100-11300, 33291 steps, 530 s (load ~1) and 1490 s (load ~9). Lc = 3, nH = 12 (the
-# defaults): 4320 particles, 14829 steps, 80-115 s.
+#     apart (and to other crests): pooled sigma_II 0.027-0.143, 1.5-5x the centroid's (0.24:
+#     0.143/0.092/0.083/0.027; 0.17: 0.062/0.055/0.080/0.049). Least-squares slopes over the
+#     same samples instead of central differences change the centroid's sigma_II by < 0.005.
+# Cost (2 CPU cores, idle, one realisation): Lc = 5, H/dx = 8: ~3200 particles, 17761 steps,
+# 37-45 s; 10: ~5000, 22191 steps, 78-88 s; 13: ~8400, 28861 steps, 165-190 s; 15: 11100-11300,
+# 33291 steps, 206-263 s (earlier, on a loaded machine: 2-7x as long). Lc = 10: H/dx = 8 ~6300
+# particles, 37549 steps, 127-143 s; 10: ~9800, 46901 steps, 274-313 s. Lc = 3, nH = 12 (the
+# defaults): 4320 particles, 14829 steps, 80-115 s (loaded).
 simulation:
   case:
     workspace:
@@ -103,6 +111,8 @@ simulation:
         - dout: 0.005              # crest output interval, s
         - bw: 2*dx                 # half-width of the hat that measures the depth
         - xq: 0.5                  # a depth gauge ahead of the wave
+        - jit: 1e-3                # initial jitter of every position, over dx, drawn from
+        - rseed: 1                 #   the seed rseed (realisations: rseed = 1, 2, 3, ...)
         - Tend: (L - 0.5)/sqrt(g*H)/1.05   # the H' = 0.17 crest is ~0.5 m from x = 0
       variables:
         - dt: 0.25*h/c
@@ -139,6 +149,8 @@ simulation:
         - rho_dot: 0
         - p: c^2*(rho - rho0)
     equations:
+      - perturb: r = r + jit*dx*(rand(-1,1)|rand(-1,1))
+        condition: lt(T, dt/2)   # the first step only
       - cont: rho_dot = -rho*sph_D00(v,mass,rho,Wp52220,2*h) + delta*h*c*sph_L0(rho + rho0*g*elem(r,1,0)/c^2,mass,rho,Wp52220,2*h)
       - irho: rho = euler(rho,rho_dot,dt)
       - eos: p = c^2*(rho - rho0)
@@ -158,6 +170,7 @@ simulation:
   parameter_space:
     simulated_time: Tend
     print_interval: 0.1
+    seed: rseed
   output:
     file: crest.txt
     time: T

@@ -34,6 +34,14 @@ Two crest trackers, both written by the scene and both reported:
   half-width 2 dx, above the still-water depth measured the same way at x = 0.5 m before the
   wave comes.
 
+Realisations: a run's sigma_II is mostly scatter, and the scatter depends on round-off: runs
+that differ only in a jitter of the initial positions by 1e-3 dx (or in the frame length, which
+shortens a step at each frame's end) give sigma_II from 0.017 to 0.041 at H' = 0.17 m, H/dx =
+10. So each (H', H/dx) is run ``--realisations`` times (3 by default) with the positions
+jittered by ``--jitter`` dx (1e-3) from seeds 1, 2, ...; sigma_II and bias_II are over the
+pooled points of all of them, with each realisation's own sigma_II and the standard error of
+their mean.
+
 Writes docs/validation/solitary_wave.csv (one row per point and estimator), .png (c/sqrt(gH)
 against A/H with the c1 and c2 curves, as fig. 4.3, and sigma_II against H/dx, as fig. 4.4)
 and .json (the command, the machine, a summary per run). The crest series of each run are
@@ -43,8 +51,8 @@ pipeline, H' = 0.24 m at H/dx = 6 in a 2.5 m channel, ~30 s; its numbers are not
 validation. ::
 
     python benchmarks/validation/solitary_wave.py [--nH 10 13 15] [--Hc 0.17 0.24] [--Lc 5]
-        [--start 2.0] [--stop 1.5] [--speed central|fit] [--set cfac=40 ...] [--reuse]
-        [--cached-only]
+        [--start 2.0] [--stop 1.5] [--speed central|fit] [--realisations 3] [--jitter 1e-3]
+        [--set cfac=40 ...] [--reuse] [--cached-only]
 """
 
 from __future__ import annotations
@@ -203,6 +211,7 @@ def summarise(run: dict, pts: dict) -> dict:
         "x range": [round(float(pts["x"][0]), 3), round(float(pts["x"][-1]), 3)],
         "A/H range": [round(float(a.max()), 4), round(float(a.min()), 4)],
         "mean A/H": float(a.mean()),
+        "mean A/dx": float(a.mean() * H / run["dx"]),  # the crest's height in particle rows
         "mean c/c0": float(c.mean()),
         "mean c2/c0": float(c2(a).mean()),
         "mean c1/c0": float(c1(a).mean()),
@@ -212,6 +221,41 @@ def summarise(run: dict, pts: dict) -> dict:
         "sigma_I": float(np.sqrt(np.mean((c - c1(a)) ** 2))),
         "crest distance to the far wall when its level rises 2 mm": far_wall_rise(run),
     }
+
+
+def realisation(sets: dict, args, seed: int) -> dict:
+    """The overrides of one realisation: the user's, the initial jitter and the seed."""
+    return {**sets, "jit": args.jitter, "rseed": seed}
+
+
+def pooled(per: list[dict], seeds: list[int]) -> dict:
+    """The points of every realisation together, with the seed of each point."""
+    out = {k: np.concatenate([p[k] for p in per]) for k in per[0]}
+    out["seed"] = np.concatenate([np.full(len(p["t"]), k) for p, k in zip(per, seeds)])
+    return out
+
+
+def summarise_ensemble(ensemble: list[dict], per: list[dict], pts: dict, seeds: list[int]):
+    """:func:`summarise` of the pooled points, with each realisation's sigma_II and cost.
+
+    sigma_II of the pool is the RMS over all realisations' points; its standard error is the
+    spread of the realisations' own sigma_II over sqrt(R) (None with one realisation).
+    """
+    s = summarise(ensemble[0], pts)
+    sig = [summarise(run, p)["sigma_II"] for run, p in zip(ensemble, per)]
+    s["realisations"] = len(ensemble)
+    s["seeds"] = seeds
+    s["sigma_II of each realisation"] = [round(v, 5) for v in sig]
+    s["sigma_II standard error"] = (
+        float(np.std(sig, ddof=1) / np.sqrt(len(sig))) if len(sig) > 1 else None
+    )
+    s["bias_II of each realisation"] = [
+        round(summarise(run, p)["bias_II"], 5) for run, p in zip(ensemble, per)
+    ]
+    for k in ("run_s", "wall_s"):
+        s[k] = round(float(np.mean([run[k] for run in ensemble])), 1)  # per realisation
+    s["compile_s"] = ensemble[0].get("compile_s")
+    return s
 
 
 def far_wall_rise(run: dict, rise: float = 0.002) -> float | None:
@@ -266,8 +310,23 @@ def plot(results: list[tuple[dict, dict]], path: Path, crest: str) -> None:
         rows = sorted((s for s, _ in results if s["Hc"] == hc), key=lambda s: s["nH"])
         colour = colours.get(hc, "tab:green")
         nh = [s["nH"] for s in rows]
-        bx.plot(nh, [s["sigma_II"] for s in rows], "o-", color=colour, label=f"H' = {hc} m")
-        bx.plot(nh, [abs(s["bias_II"]) for s in rows], "x:", color=colour, label="|bias_II|")
+        err = [s.get("sigma_II standard error") or 0.0 for s in rows]
+        bx.errorbar(
+            nh,
+            [s["sigma_II"] for s in rows],
+            yerr=err,
+            fmt="o-",
+            capsize=3,
+            color=colour,
+            label=f"H' = {hc} m (bars: standard error over the seeds)",
+        )
+        bx.plot(
+            nh,
+            [abs(s["bias_II"]) for s in rows],
+            "x:",
+            color=colour,
+            label=f"|bias_II|, H' = {hc} m",
+        )
     bx.set_xlabel("H/dx")
     bx.set_ylabel("σII (RMS of c - c2, over c0)")
     bx.set_ylim(bottom=0)
@@ -278,6 +337,17 @@ def plot(results: list[tuple[dict, dict]], path: Path, crest: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
 
 
 def main() -> None:
@@ -292,6 +362,13 @@ def main() -> None:
     ap.add_argument("--start", type=float, default=2.0, help="window start, m past the gate")
     ap.add_argument("--stop", type=float, default=1.5, help="window end, m from the far wall")
     ap.add_argument("--width", type=int, default=20, help="moving-average samples")
+    ap.add_argument(
+        "--realisations",
+        type=positive_int,
+        default=2,
+        help="runs per (H', H/dx) that differ only in the initial jitter's seed",
+    )
+    ap.add_argument("--jitter", type=float, default=1e-3, help="initial position jitter, over dx")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "validation")
     ap.add_argument("--cache", type=Path, default=RESULTS / "solitary_wave")
     ap.add_argument("--reuse", action="store_true", help="read cached runs instead of running")
@@ -307,33 +384,51 @@ def main() -> None:
     )
     args = ap.parse_args()
     if args.fast:
-        args.Hc, args.nH, args.Lc, args.reuse = [0.24], [6], 2.5, False
+        args.Hc, args.nH, args.Lc, args.reuse, args.realisations = [0.24], [6], 2.5, False, 1
         args.start, args.stop = 1.2, 0.6
     sets = dict(s.split("=", 1) for s in args.set)
     # the same runs seen through the earlier window too (from 1.2 to 0.6 m)
     windows = sorted({(1.2, 0.6), (1.2, args.stop), (args.start, 0.6), (args.start, args.stop)})
 
     runs, left_out = [], []
+    # realisation by realisation, so that an interrupted ladder has whole ensembles of fewer
+    done = {}
+    for k in range(1, args.realisations + 1):
+        for hc in args.Hc:
+            for nh in args.nH:
+                over = realisation(sets, args, k)
+                if args.cached_only and not cached(
+                    hc, nh, args.Lc, args.precision, over, args.cache
+                ):
+                    continue
+                done[(hc, nh, k)] = simulate(
+                    hc, nh, args.Lc, args.precision, over, args.cache, args.reuse
+                )
     for hc in args.Hc:
         for nh in args.nH:
-            if args.cached_only and not cached(hc, nh, args.Lc, args.precision, sets, args.cache):
+            seeds = [k for k in range(1, args.realisations + 1) if (hc, nh, k) in done]
+            if not seeds:  # only with --cached-only
                 print(f"  H'={hc} nH={nh}: no cached run, left out (--cached-only)")
                 left_out.append({"Hc": hc, "nH": nh})
                 continue
-            run = simulate(hc, nh, args.Lc, args.precision, sets, args.cache, args.reuse)
+            ensemble = [done[(hc, nh, k)] for k in seeds]
             pts, summ = {}, {}
             for m in ("cap", "highest"):
                 for sp in ("central", "fit"):
                     key = m if sp == "central" else f"{m} fit"
-                    pts[key] = crest_points(run, m, args.start, args.stop, args.width, sp)
-                    summ[key] = summarise(run, pts[key])
+                    per = [
+                        crest_points(run, m, args.start, args.stop, args.width, sp)
+                        for run in ensemble
+                    ]
+                    pts[key] = pooled(per, seeds)
+                    summ[key] = summarise_ensemble(ensemble, per, pts[key], seeds)
             by_window = {}
             for st, sp in windows:
                 row = {}
                 for m in ("cap", "highest"):
                     try:
-                        p = crest_points(run, m, st, sp, args.width, args.speed)
-                        row[m] = round(summarise(run, p)["sigma_II"], 5)
+                        per = [crest_points(r, m, st, sp, args.width, args.speed) for r in ensemble]
+                        row[m] = round(summarise(ensemble[0], pooled(per, seeds))["sigma_II"], 5)
                     except SystemExit:
                         row[m] = None
                 by_window[f"{st:g} m past the gate to {sp:g} m before the far wall"] = row
@@ -367,14 +462,15 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     with open(args.out / "solitary_wave.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["crest", "Hc", "nH", "t", "x", "A/H", "c/c0", "c1/c0", "c2/c0"])
+        w.writerow(["crest", "Hc", "nH", "seed", "t", "x", "A/H", "c/c0", "c1/c0", "c2/c0"])
         for r in runs:
             for method in ("cap", "cap fit", "highest", "highest fit"):
                 s, p = r["summary"][method], r["points"][method]
                 for k in range(len(p["t"])):
                     a = p["A/H"][k]
                     values = (p["t"][k], p["x"][k], a, p["c/c0"][k], c1(a), c2(a))
-                    w.writerow([method, s["Hc"], s["nH"]] + [f"{v:.6g}" for v in values])
+                    row = [method, s["Hc"], s["nH"], int(p["seed"][k])]
+                    w.writerow(row + [f"{v:.6g}" for v in values])
     results = [(r["summary"][figure_key], r["points"][figure_key]) for r in runs]
     plot(results, args.out / "solitary_wave.png", figure_key)
 
@@ -418,7 +514,12 @@ def report_summary(runs: list[dict], crest: str = "cap", args=None) -> dict:
                 "error": s["sigma_II"],
                 "checks": {
                     "mean A/H": f"{s['mean A/H']:.3f}",
+                    "mean A/dx": f"{s['mean A/dx']:.2f}",
                     "mean c/c0 (c2/c0)": f"{s['mean c/c0']:.3f} ({s['mean c2/c0']:.3f})",
+                    "realisations": str(s.get("realisations", 1)),
+                    "standard error": ""
+                    if s.get("sigma_II standard error") is None
+                    else f"{s['sigma_II standard error']:.4f}",
                     "bias_II": f"{s['bias_II']:+.4f}",
                     "closer to c2 than c1": "yes" if s["sigma_II"] < s["sigma_I"] else "no",
                     "below coarser": ""
@@ -431,7 +532,8 @@ def report_summary(runs: list[dict], crest: str = "cap", args=None) -> dict:
     if args is not None:
         where = (
             f"; L = {args.Lc:g} m channel, window from {args.start:g} m past the gate to "
-            f"{args.stop:g} m before the far wall"
+            f"{args.stop:g} m before the far wall; the points of {args.realisations} "
+            f"realisation(s) pooled, initial positions jittered by {args.jitter:g} dx"
         )
     return {
         "title": "Solitary wave in a wave channel (dissertation chapter 4, figures 4.3-4.4)",

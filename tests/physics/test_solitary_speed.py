@@ -66,3 +66,25 @@ def test_a_decaying_wave_that_follows_c2_is_measured_on_c2(speed):
     # |c - c2(A)| stays below 1e-4 c0, far under the 1e-2 scale of the SPH deviations
     assert s["sigma_II"] < 1e-4
     assert s["sigma_I"] > 0.01  # and c1 is visibly off at A/H ~ 0.3-0.4
+
+
+def test_an_ensemble_pools_the_points_of_its_realisations():
+    # two realisations whose crests run 0.01 c0 above and below c2: each has sigma_II = 0.01,
+    # the pool too, the pool's bias is the points' mean, and the standard error is the spread
+    base = {"c/c0": 20.0, "particles": 0, "lost": 0, "steps": 0, "compile_s": 1.0}
+    runs = []
+    for e, s in ((0.01, 10.0), (-0.01, 20.0)):
+        run = made_up_run(lambda t: 0.3 + 0 * t, lambda t, e=e: sw.c2(0.3) + e + 0 * t)
+        runs.append({**run, **base, "run_s": s, "wall_s": s + 1})
+    per = [sw.crest_points(r, "cap", 2.0, 0.6, 20, "central") for r in runs]
+    pts = sw.pooled(per, [1, 2])
+    assert len(pts["c/c0"]) == sum(len(p["c/c0"]) for p in per)
+    assert set(pts["seed"]) == {1, 2}
+    s = sw.summarise_ensemble(runs, per, pts, [1, 2])
+    np.testing.assert_allclose(s["sigma_II of each realisation"], [0.01, 0.01], rtol=1e-6)
+    np.testing.assert_allclose(s["sigma_II"], 0.01, rtol=1e-6)
+    np.testing.assert_allclose(s["bias_II of each realisation"], [0.01, -0.01], rtol=1e-4)
+    n1, n2 = (len(p["c/c0"]) for p in per)  # the faster crest leaves the window sooner
+    np.testing.assert_allclose(s["bias_II"], 0.01 * (n1 - n2) / (n1 + n2), atol=1e-6)
+    assert s["sigma_II standard error"] < 1e-6  # both realisations' sigma_II are equal
+    assert s["realisations"] == 2 and s["run_s"] == 15.0 and s["wall_s"] == 16.0
