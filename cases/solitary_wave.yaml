@@ -60,6 +60,12 @@
 #     water reaches the far wall (its level up 2 mm with the crest 1.2-1.6 m away at Lc = 5,
 #     0.9-1.1 m at Lc = 3) the crest then runs 0.03-0.05 c0 faster than c2 (the H' = 0.17
 #     cap tracker fails there altogether), hence the window's end 1.5 m before the wall.
+#   - the dissertation's 10 m channel (Lc = 10, window from 4 m past the gate to 1.5 m before
+#     the far wall, seed 1; `--Lc 10 --start 4 --realisations 1`) is too long for these
+#     resolutions: the crest decays on the way (H' = 0.17: A/H 0.054/0.080/0.071, i.e. 0.4-0.9
+#     dx, at H/dx = 8/10/13; H' = 0.24: 0.144/0.165/0.179) and runs 0.05-0.15 c0 faster than
+#     c2 of its height (bias_II +0.145/+0.117/+0.098 and +0.076/+0.073/+0.052; sigma_II
+#     0.201/0.135/0.109 and 0.124/0.124/0.059), so the check uses Lc = 5.
 #   - sound speed: at H/dx = 13, H' = 0.24 (Lc = 3), cfac = 20 with alpha = 0.04 and
 #     delta = 0.2 (the alpha h c and delta h c of cfac = 40) gives the cfac = 40 run's wave
 #     (A/H within 0.03 at 1 m and 0.01 past 1.4 m, c - c2 alike; 1.2-2.4 m: sigma_II 0.014, 0.019,
@@ -73,7 +79,8 @@
 # Cost (2 CPU cores, idle, one realisation): Lc = 5, H/dx = 8: ~3200 particles, 17761 steps,
 # 37-45 s; 10: ~5000, 22191 steps, 78-88 s; 13: ~8400, 28861 steps, 165-190 s; 15: 11100-11300,
 # 33291 steps, 206-263 s (earlier, on a loaded machine: 2-7x as long). Lc = 10: H/dx = 8 ~6300
-# particles, 37549 steps, 127-143 s; 10: ~9800, 46901 steps, 274-313 s. Lc = 3, nH = 12 (the
+# particles, 37549 steps, 127-143 s; 10: ~9800, 46901 steps, 274-313 s; 13: ~16600, 60929
+# steps, 613-670 s (while other work ran). Lc = 3, nH = 12 (the
 # defaults): 4320 particles, 14829 steps, 80-115 s (loaded).
 simulation:
   case:
