@@ -101,12 +101,30 @@ def initial_counters(plan) -> dict[str, jax.Array]:
 
 def _nearest(score: jax.Array, count: int) -> tuple[jax.Array, jax.Array]:
     """Columns of the ``count`` smallest scores per row, ``(N, count)``, and whether each
-    is finite (a partner was found)."""
+    is finite (a partner was found).
+
+    The same columns as ``lax.top_k(-score, count)`` (ties to the lower column, also among
+    the infinite scores), found as ``count`` masked ``argmin`` passes: XLA's CPU top-k is a
+    sort, which made it most of the cost of a step with an active merger (``count`` is 1 or
+    2 here).
+    """
     n, k = score.shape
     if k < count:  # fewer list columns than partners wanted
         score = jnp.concatenate([score, jnp.full((n, count - k), jnp.inf, score.dtype)], axis=1)
-    neg, col = jax.lax.top_k(-score, count)
-    return jnp.minimum(col, k - 1), jnp.isfinite(neg)
+    column = jnp.arange(score.shape[1])[None, :]
+    best = jnp.argmin(score, axis=1)  # argmin's first minimum: top_k's tie rule
+    cols, taken = [best], column == best[:, None]
+    for _ in range(count - 1):
+        best = jnp.argmin(jnp.where(taken, jnp.inf, score), axis=1)
+        # a row whose free scores are all infinite takes its first free column (argmin
+        # would give column 0 again when it is taken)
+        first_free = jnp.argmin(taken, axis=1)
+        best = jnp.where(jnp.take_along_axis(taken, best[:, None], axis=1)[:, 0], first_free, best)
+        cols.append(best)
+        taken = taken | (column == best[:, None])
+    found = [jnp.isfinite(jnp.take_along_axis(score, c[:, None], axis=1)[:, 0]) for c in cols]
+    col = jnp.stack(cols, axis=1).astype(jnp.int32)
+    return jnp.minimum(col, k - 1), jnp.stack(found, axis=1)
 
 
 def merge(program, ctx, block) -> None:

@@ -620,3 +620,22 @@ def test_bad_mergers_are_reported(old, new, message):
     assert text != SMOKE
     with pytest.raises((CaseError, SFLError), match=re.escape(message)):
         Scene(case_from_text(text)).check()
+
+
+@pytest.mark.parametrize("count", [1, 2])
+@pytest.mark.parametrize("columns", [1, 2, 7])
+def test_the_nearest_partners_are_the_columns_top_k_picks(count, columns):
+    # _nearest replaces lax.top_k (a sort on XLA's CPU): the same columns, ties to the lower
+    # column, also among infinite scores (no partner), and the same "found" flags
+    from nauticle_jax.merger import _nearest
+
+    rng = np.random.default_rng(columns * 10 + count)
+    score = rng.integers(0, 4, size=(400, columns)).astype(np.float64)  # many ties
+    score[rng.random(score.shape) < 0.4] = np.inf  # and rows with one or no finite score
+    score[:5] = np.inf
+    col, found = _nearest(jnp.asarray(score), count)
+    padded = np.concatenate([score, np.full((400, max(0, count - columns)), np.inf)], axis=1)
+    neg, ref = jax.lax.top_k(-jnp.asarray(padded), count)
+    np.testing.assert_array_equal(np.asarray(col), np.minimum(np.asarray(ref), columns - 1))
+    np.testing.assert_array_equal(np.asarray(found), np.isfinite(np.asarray(neg)))
+    assert col.dtype == jnp.int32 and col.shape == (400, count)
