@@ -5,10 +5,12 @@
 #   Still water of depth H = 0.103 m over 0 < x < L (L: Lc rounded to whole spacings dx) and a
 #   column of height H' = Hc (0.17 m; --set Hc=0.24) and length d = 0.13 m at the right end.
 #   Gate removal: the column starts at rest beside the still water at t = 0, both with
-#   hydrostatic density. Weakly compressible SPH as the dam-break draft: p = c^2 (rho - rho0),
-#   c = cfac sqrt(gH); continuity with delta-SPH diffusion of rho + rho0 g y/c^2; sph_G11;
-#   artificial viscosity alpha h c sph_A; semi-implicit Euler with dt = 0.25 h/c, h = 1.5 dx,
-#   Wendland kernel of radius 2h. Walls: s = (fw c/dx)^2, critical damping, standoff dx/2.
+#   hydrostatic density; the first step jitters every position by up to jit*dx (1e-3 dx) from
+#   the seed rseed, so that runs with different seeds are realisations of the same flow.
+#   Weakly compressible SPH as the dam-break draft: p = c^2 (rho - rho0), c = cfac sqrt(gH);
+#   continuity with delta-SPH diffusion of rho + rho0 g y/c^2; sph_G11; artificial viscosity
+#   alpha h c sph_A; semi-implicit Euler with dt = 0.25 h/c, h = 1.5 dx, Wendland kernel of
+#   radius 2h. Walls: s = (fw c/dx)^2, critical damping, standoff dx/2.
 #
 # The collapse forms a solitary wave running to the left. crest.txt, every dout = 5 ms:
 #   t | x, y of the highest particle at x < xw = L - 1 m (the dissertation's tracker)
@@ -80,8 +82,8 @@
 # 37-45 s; 10: ~5000, 22191 steps, 78-88 s; 13: ~8400, 28861 steps, 165-190 s; 15: 11100-11300,
 # 33291 steps, 206-263 s (earlier, on a loaded machine: 2-7x as long). Lc = 10: H/dx = 8 ~6300
 # particles, 37549 steps, 127-143 s; 10: ~9800, 46901 steps, 274-313 s; 13: ~16600, 60929
-# steps, 613-670 s (while other work ran). Lc = 3, nH = 12 (the
-# defaults): 4320 particles, 14829 steps, 80-115 s (loaded).
+# steps, 613-670 s (while other work ran). Lc = 3, nH = 12 (the defaults): 4320 particles,
+# 14829 steps, 80-115 s (loaded).
 simulation:
   case:
     workspace:

@@ -37,7 +37,7 @@ Two crest trackers, both written by the scene and both reported:
 Realisations: a run's sigma_II is mostly scatter, and the scatter depends on round-off: runs
 that differ only in a jitter of the initial positions by 1e-3 dx (or in the frame length, which
 shortens a step at each frame's end) give sigma_II from 0.017 to 0.041 at H' = 0.17 m, H/dx =
-10. So each (H', H/dx) is run ``--realisations`` times (3 by default) with the positions
+10. So each (H', H/dx) is run ``--realisations`` times (2 by default) with the positions
 jittered by ``--jitter`` dx (1e-3) from seeds 1, 2, ...; sigma_II and bias_II are over the
 pooled points of all of them, with each realisation's own sigma_II and the standard error of
 their mean.
@@ -51,7 +51,7 @@ pipeline, H' = 0.24 m at H/dx = 6 in a 2.5 m channel, ~30 s; its numbers are not
 validation. ::
 
     python benchmarks/validation/solitary_wave.py [--nH 10 13 15] [--Hc 0.17 0.24] [--Lc 5]
-        [--start 2.0] [--stop 1.5] [--speed central|fit] [--realisations 3] [--jitter 1e-3]
+        [--start 2.0] [--stop 1.5] [--speed central|fit] [--realisations 2] [--jitter 1e-3]
         [--set cfac=40 ...] [--reuse] [--cached-only]
 """
 
