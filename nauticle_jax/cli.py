@@ -37,7 +37,7 @@ def parse_sets(items: list[str] | None) -> dict[str, str]:
     return out
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
     """An argparse type: a whole number >= 1."""
     try:
         value = int(text)
@@ -551,7 +551,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fast", action="store_true", help="with --run: the short ladder (for CI)")
     p.add_argument(
         "--jobs",
-        type=_positive_int,
+        type=positive_int,
         default=1,
         help="with --run: scripts run at once (default %(default)s; more share the cores and "
         "inflate each row's wall time)",

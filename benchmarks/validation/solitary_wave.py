@@ -71,6 +71,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from common import RESULTS, save  # noqa: E402
 
 import nauticle_jax as nj  # noqa: E402
+from nauticle_jax.cli import parse_sets, positive_int  # noqa: E402
+from nauticle_jax.errors import CaseError  # noqa: E402
 
 SCENE = ROOT / "cases" / "solitary_wave.yaml"
 G, H = 9.81, 0.103
@@ -339,17 +341,6 @@ def plot(results: list[tuple[dict, dict]], path: Path, crest: str) -> None:
     plt.close(fig)
 
 
-def positive_int(text: str) -> int:
-    """An argparse type: a whole number >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
-    return value
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nH", type=int, nargs="+", default=[10, 13, 15], help="rows over H")
@@ -386,7 +377,10 @@ def main() -> None:
     if args.fast:
         args.Hc, args.nH, args.Lc, args.reuse, args.realisations = [0.24], [6], 2.5, False, 1
         args.start, args.stop = 1.2, 0.6
-    sets = dict(s.split("=", 1) for s in args.set)
+    try:
+        sets = parse_sets(args.set)
+    except CaseError as err:
+        ap.error(str(err))
     # the same runs seen through the earlier window too (from 1.2 to 0.6 m)
     windows = sorted({(1.2, 0.6), (1.2, args.stop), (args.start, 0.6), (args.start, args.stop)})
 
