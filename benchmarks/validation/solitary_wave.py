@@ -244,16 +244,15 @@ def summarise_ensemble(ensemble: list[dict], per: list[dict], pts: dict, seeds: 
     spread of the realisations' own sigma_II over sqrt(R) (None with one realisation).
     """
     s = summarise(ensemble[0], pts)
-    sig = [summarise(run, p)["sigma_II"] for run, p in zip(ensemble, per)]
+    each = [summarise(run, p) for run, p in zip(ensemble, per)]
+    sig = [e["sigma_II"] for e in each]
     s["realisations"] = len(ensemble)
     s["seeds"] = seeds
     s["sigma_II of each realisation"] = [round(v, 5) for v in sig]
     s["sigma_II standard error"] = (
         float(np.std(sig, ddof=1) / np.sqrt(len(sig))) if len(sig) > 1 else None
     )
-    s["bias_II of each realisation"] = [
-        round(summarise(run, p)["bias_II"], 5) for run, p in zip(ensemble, per)
-    ]
+    s["bias_II of each realisation"] = [round(e["bias_II"], 5) for e in each]
     for k in ("run_s", "wall_s"):
         s[k] = round(float(np.mean([run[k] for run in ensemble])), 1)  # per realisation
     s["compile_s"] = ensemble[0].get("compile_s")
