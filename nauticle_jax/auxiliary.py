@@ -678,5 +678,6 @@ def check_scripts(scene) -> None:
     """Trace every script condition abstractly: unknown symbols and shapes surface at load."""
     for decl in scene.case.scripts:
         jax.eval_shape(
-            lambda s, decl=decl: _script_condition(scene, scene.params, decl, s, 1.0), scene.state
+            lambda s, decl=decl: _script_condition(scene, scene.params, decl, s, 1.0),
+            scene.probe_state,
         )

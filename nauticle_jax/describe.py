@@ -156,7 +156,7 @@ def describe_stability(scene, with_step: bool = False) -> str:
     if plan.dt is not None:
         lines = [f"  time step: fixed dt = {plan.dt:.6g}"]
     else:
-        dt0 = float(scene.state.variables["dt"])
+        dt0 = float(scene.probe_state.variables["dt"])
         lines = [f"  time step: set by the scene's equations (first dt = {dt0:.6g})"]
     if not limits:
         lines.append("  stability: no estimate applies (try --stability for the growth test)")

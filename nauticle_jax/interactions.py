@@ -9,7 +9,9 @@ list itself is rebuilt only when a particle moved more than ``skin/2``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import cast
 
@@ -51,13 +53,27 @@ class PairContext:
     """Per-step neighbourhood (see module docstring); implements ``PairSource``."""
 
     owner: Interactions
-    nl: nb.NeighbourList
+    _nl: nb.NeighbourList | None  # None: from ``_source`` when first needed
     r: jax.Array  # (N, d)
     alive: jax.Array | None
     dim: int
     moved: bool = False
     _geometry: tuple | None = None
     _kernels: dict = field(default_factory=dict)  # key -> (names it depends on, KernelTerms)
+    _source: Callable[[], nb.NeighbourList] | None = None
+
+    @property
+    def nl(self) -> nb.NeighbourList:
+        """The neighbour list (allocated by ``_source`` on first use where none was given)."""
+        if self._nl is None:
+            if self._source is None:
+                raise RuntimeError("this pair context has no neighbour list")
+            self._nl = self._source()
+        return self._nl
+
+    @nl.setter
+    def nl(self, value: nb.NeighbourList) -> None:
+        self._nl = value
 
     # --- PairSource --------------------------------------------------------------------------
     def positions(self) -> jax.Array:
@@ -395,9 +411,22 @@ class Interactions:
         return self._initial
 
     def initial_context(self, r) -> PairContext:
-        """A neighbourhood of the initial positions, for initial values that use neighbours."""
+        """A neighbourhood of the initial positions, for initial values that use neighbours
+        (the list is allocated only if one of them does)."""
         alive = None if self._alive0 is None else jnp.asarray(self._alive0)
-        return PairContext(self, self.initial_list(), _as_2d(r, self.dim), alive, self.dim)
+        return PairContext(
+            self, None, _as_2d(r, self.dim), alive, self.dim, _source=self.initial_list
+        )
+
+    def placeholder_list(self) -> nb.NeighbourList:
+        """A list of the initial slots with one empty column and no ghosts, flagged as
+        overflowed: the shapes of a state for abstract checks and descriptions, without the
+        host allocation (a run that got it by mistake would reallocate at once)."""
+        r = jnp.asarray(self._r0)
+        alive = None if self._alive0 is None else jnp.asarray(self._alive0)
+        cells = 1 if nb.uses_cells(self.spec) else None
+        placeholder = nb.empty_list(r, alive, 1, 0, cells)
+        return dataclasses.replace(placeholder, did_overflow=jnp.ones((), bool))
 
     # --- traced hooks ---------------------------------------------------------------------------
     def begin(self, state: State, fields, presets=None) -> PairContext:

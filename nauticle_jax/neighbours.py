@@ -502,6 +502,18 @@ def allocate(spec: NeighbourSpec, r, alive=None) -> NeighbourList:
     return dataclasses.replace(full, idx=full.idx[:, :k])
 
 
+def uses_cells(spec: NeighbourSpec) -> bool:
+    """Whether the list is built on jax-md's cell list (else all-pairs candidates)."""
+    return _layout(spec).use_cells
+
+
+def empty_list(r, alive, capacity: int, ghost_capacity: int, cell_capacity) -> NeighbourList:
+    """A list of the given sizes that holds no neighbours (host side): ``r`` ``(N, d)``,
+    ``alive`` ``(N,)`` bool or None, ``capacity`` columns ``K``, ``ghost_capacity`` slots
+    ``G`` and the cell-list capacity (None for all-pairs candidates)."""
+    return _empty(r, _alive_mask(alive, r.shape[0]), capacity, ghost_capacity, cell_capacity)
+
+
 def _empty(r, alive, capacity: int, ghost_capacity: int, cell_capacity) -> NeighbourList:
     """A list of the given sizes holding no neighbours (to be filled by ``_rebuild``)."""
     n, d = r.shape

@@ -87,8 +87,8 @@ class Program:
         # the other pair providers (all pairs, bonds): fixed host data, no state
         self.pair_providers = providers_for(plan, setup, self.slot_r[: plan.n])
         self._file_data = self._read_field_files()
-        if self.interactions is not None:
-            self.interactions.initial_list()  # on the host, before any tracing
+        # the initial neighbour list is allocated (host side, at compile-time evaluation) only
+        # where an initial value sums over neighbours, or when a state is first asked for
         shapes = jax.eval_shape(self._init_all, self.default_params(), jax.random.key(0))
         fshapes = {k: v.shape[1:] for k, v in shapes[0].items()}
         vshapes = {k: v.shape for k, v in shapes[1].items()}

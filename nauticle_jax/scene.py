@@ -22,7 +22,7 @@ from sfl.errors import did_you_mean
 from sfl.evaluator import evaluate_expression
 from sfl.registry import Registry
 
-from . import auxiliary
+from . import auxiliary, pairmemory
 from .case import Case, Definition, InitialCondition, Located, Text, load_case
 from .errors import CaseError
 from .output import read_h5_frame, read_vtk
@@ -192,26 +192,57 @@ class Scene:
         self.plan = self.program.plan
         self.params: dict[str, jax.Array] = self.program.default_params()
         self.frame_runners: dict = {}  # compiled frame programs, reused by every run
-        if search_start is not None and self.program.interactions is not None:
+        inter = self.program.interactions
+        time0 = jnp.asarray(t0, self.program.dtype)
+        self._state: State | None = None
+        if search_start is not None and inter is not None:
             # a scene a run switches to (with_search_radius): its own first state is only a
             # template for shapes, with the list of the run's particles, not of the grids
             # (which may be far denser than the particles left)
-            state = self.program.init(
-                self.params, neighbours=self.program.interactions.initial_list()
-            )
+            state = self.program.init(self.params, neighbours=inter.initial_list())
+            self._state = state.replace(time=time0)
+        elif inter is not None:  # the list is allocated when the state is first asked for
+            state = self.program.init(self.params, neighbours=inter.placeholder_list())
         else:
             state = self.program.init(self.params)
-        self.state: State = state.replace(time=jnp.asarray(t0, self.program.dtype))
+            self._state = state.replace(time=time0)
+        self._probe = state.replace(time=time0)
         if self.plan.run_condition is not None:
             self._check_run_condition()
         for inv in self.plan.invariants:
             self._check_invariant(inv)
         auxiliary.check_scripts(self)
 
+    @property
+    def state(self) -> State:
+        """The initial state. Its neighbour list is allocated (on the host, from the initial
+        positions) when this is first read, so that checking or describing a scene does not
+        pay for it."""
+        if self._state is None:
+            probe, prog = self._probe, self.program
+            assert prog.interactions is not None
+            bare = probe.replace(neighbours=None, pairs={})
+            state = prog.interactions.attach(bare, prog.all_fields(self.params, bare))
+            pairs = pairmemory.initial(self.plan, state, prog.dtype)
+            self._state = state.replace(pairs=pairs)
+        return self._state
+
+    @state.setter
+    def state(self, value: State) -> None:
+        """Replace the initial state (e.g. one with a bigger neighbour list), for runs."""
+        self._state = value
+
+    @property
+    def probe_state(self) -> State:
+        """The initial state with a placeholder neighbour list (one empty column): for
+        abstract traces (``jax.eval_shape``) and for reading initial fields and variables,
+        never for stepping. No host allocation."""
+        return self._probe
+
     def _check_run_condition(self) -> None:
         """``run_simulation`` read during the run: its symbols and shape, checked abstractly."""
         shape = jax.eval_shape(
-            lambda s: self.evaluate_global(self.plan.run_condition, s), self.state
+            lambda s: self.evaluate_global(self.plan.run_condition, s), self.probe_state
         ).shape
         if shape != ():
             n = self.plan.n
@@ -226,9 +257,9 @@ class Scene:
     def _check_invariant(self, inv) -> None:
         """An ``invariant`` condition: one value, or one scalar per particle (abstractly)."""
         shape = jax.eval_shape(
-            lambda s: self.evaluate_global(inv.condition, s, where=inv.where), self.state
+            lambda s: self.evaluate_global(inv.condition, s, where=inv.where), self.probe_state
         ).shape
-        r = self.state.fields.get("r")
+        r = self.probe_state.fields.get("r")
         slots = r.shape[0] if r is not None else None
         if shape == () or (slots is not None and shape in ((slots,), (slots, 1))):
             return
@@ -349,12 +380,12 @@ class Scene:
         from .frames import Recorder
 
         prog = self.program
-        jax.eval_shape(lambda p, s: prog.step(p, s), self.params, self.state)
+        jax.eval_shape(lambda p, s: prog.step(p, s), self.params, self.probe_state)
         if self.plan.outputs:
             jax.eval_shape(
                 lambda p, s: Recorder(prog)._values(p, s, prog.frozen(p), None),
                 self.params,
-                self.state,
+                self.probe_state,
             )
 
 

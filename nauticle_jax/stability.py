@@ -88,7 +88,7 @@ def _radius(scene, ctx, state, node: Node) -> float:
 
 def acoustic(scene) -> list[Limit]:
     """The acoustic limit of every SPH pressure gradient (see module docstring)."""
-    prog, params, state = scene.program, scene.params, scene.state
+    prog, params, state = scene.program, scene.params, scene.probe_state
     eqs = _equations(scene)
     ctx = prog.context(params, state, pairs=False)
     sources: dict[str, list] = {}
@@ -141,7 +141,7 @@ def acoustic(scene) -> list[Limit]:
 
 def diffusion(scene) -> list[Limit]:
     """The diffusion limit of every SPH Laplacian with its coefficient (see module docstring)."""
-    prog, params, state = scene.program, scene.params, scene.state
+    prog, params, state = scene.program, scene.params, scene.probe_state
     ctx = prog.context(params, state, pairs=False)
     out: dict[tuple[float, float], Limit] = {}
     for eq in scene.plan.equations:
@@ -298,7 +298,7 @@ def advice(scene, limits: list[Limit]) -> list[str]:
     """Warnings for a fixed or initial ``dt`` beyond the limits, with the numbers."""
     dt = scene.plan.dt
     if dt is None:
-        dt = float(np.asarray(scene.state.variables["dt"]))
+        dt = float(np.asarray(scene.probe_state.variables["dt"]))
     out = []
     for lim in limits:
         if lim.kind == "growth":

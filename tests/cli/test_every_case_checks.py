@@ -22,3 +22,18 @@ def test_case_checks(path):
     scene = nj.load(path)
     scene.check()
     assert scene.plan.n > 0
+
+
+def test_checking_a_scene_allocates_no_neighbour_list():
+    """``nauticle check`` and ``plan`` trace with a placeholder list; the state's real list is
+    allocated (from the initial positions) only when the state is first read."""
+    scene = nj.load(CASES[0].parent / "taylor_green.yaml")
+    scene.check()
+    inter = scene.program.interactions
+    assert inter._initial is None
+    assert scene.probe_state.neighbours.capacity == 1 and bool(
+        scene.probe_state.neighbours.did_overflow
+    )
+    nl = scene.state.neighbours
+    assert inter._initial is nl and nl.capacity > 20 and not bool(nl.did_overflow)
+    assert scene.state is scene.state  # allocated once
