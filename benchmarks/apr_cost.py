@@ -18,7 +18,11 @@ per second.
    test, not the figure for users: the SPH sums take the constant mass, so every daughter
    counts as a whole particle, the flow is disturbed, and the skin test rebuilds the list
    about three times as often as in the plain scene (13 rebuilds in a 33-step frame
-   against 3).
+   against 3). The particles also crowd: every variant runs with a neighbour list fitted to
+   its frame, as a run refits after an overflow (K = 72 columns active every step, 68 every
+   10th, 45 plain), so the ratios include the wider rows. Before this was done the active
+   frames overflowed their 45 columns, and the ratios measured then (12.9 and 3.4 instead
+   of 15.2 and 6.1 on the same idle machine) were of lists that missed pairs.
 2. The scene users run, cases/taylor_green_refined.yaml (split 1 -> 4 inside a square,
    triplet merging outside, the blocks gated by ``every``, a parameter): from one state
    after ``--refined-warm`` of simulated time, the cost per step with the blocks idle
@@ -93,9 +97,24 @@ def tgv_text(n: int, refinement: dict | None, capacity: int | None) -> str:
     return text
 
 
+def fitted(program, params, state, t0: float, t1: float):
+    """``state`` with a neighbour list big enough for the frame t0 -> t1 (as the runner
+    does after an overflow: an overflowed frame's lists miss pairs, so its time means
+    nothing), and the frame's result."""
+    for _ in range(4):
+        out = FrameRunner(program).run_frame(params, state, t0, t1)
+        if not out.overflow:
+            return state, out
+        fields = program.all_fields(params, state)
+        state = program.interactions.reallocate(state, fields, out.state)
+    raise SystemExit("the neighbour list keeps overflowing")
+
+
 def frame_time(scene: Scene, frame: float, repeats: int) -> dict:
     runner = FrameRunner(scene.program)
     state = scene.state
+    if scene.program.interactions is not None:
+        state, _ = fitted(scene.program, scene.params, state, 0.0, frame)
 
     def one():
         out = runner.run_frame(scene.params, state, 0.0, frame)
@@ -105,6 +124,7 @@ def frame_time(scene: Scene, frame: float, repeats: int) -> dict:
     first = one()  # compiles
     med, times = median_time(one, repeats)
     steps = first.steps
+    assert not first.overflow
     counters = {k: int(v) for k, v in first.state.counters.items()}
     split_ids = 0  # ids handed out to daughters (each merge hands out two)
     if "next_id" in counters:
@@ -114,6 +134,7 @@ def frame_time(scene: Scene, frame: float, repeats: int) -> dict:
         "daughters_per_second": split_ids / med,
         "particles": scene.plan.n,
         "slots": scene.program.n,
+        "neighbour_columns": None if state.neighbours is None else state.neighbours.capacity,
         "steps_per_frame": steps,
         "frame_seconds_median": med,
         "frame_seconds": times,
@@ -148,20 +169,9 @@ def refined_cost(path: Path, warm: float, frame: float, repeats: int) -> dict:
     program = scene.program
     every_step = {**scene.params, "every": jnp.ones_like(scene.params["every"])}
 
-    def fitted(params, state, t0, t1):
-        """``state`` with a neighbour list big enough for the frame t0 -> t1 (as the runner
-        does after an overflow), and the frame's result."""
-        for _ in range(4):
-            out = FrameRunner(program).run_frame(params, state, t0, t1)
-            if not out.overflow:
-                return state, out
-            fields = program.all_fields(params, state)
-            state = program.interactions.reallocate(state, fields, out.state)
-        raise SystemExit(f"{path.name}: the neighbour list keeps overflowing")
-
-    _, warmed = fitted(scene.params, scene.state, 0.0, warm)
+    _, warmed = fitted(program, scene.params, scene.state, 0.0, warm)
     # room for the busiest variant (every step), so that one compiled frame serves all three
-    state, _ = fitted(every_step, warmed.state, warm, warm + frame)
+    state, _ = fitted(program, every_step, warmed.state, warm, warm + frame)
     runner = FrameRunner(program)
     own = float(scene.params["every"])
     alive = int(jnp.sum(state.alive)) if state.alive is not None else scene.plan.n
