@@ -30,16 +30,21 @@
 # three unjittered runs that differ only in the frame length or in the compiled program).
 # Measured (cfac = 20, crest tracker xh/eta; sigma_II, sigma_I: RMS deviations from c2 and c1
 # over c0, pooled; bias_II: mean of c - c2; +-: the standard error over the two seeds):
-#   H' = 0.24, H/dx = 8/10/13/15: A/H 0.28/0.32/0.35/0.38 (2.2/3.2/4.5/5.8 dx), sigma_II
-#     0.050/0.028/0.021/0.014 (+-0.0003/0.0015/0.0003/0.002), bias_II +0.048/+0.026/+0.017/
-#     +0.010, sigma_I 0.040/0.014/0.014/0.018: decreasing at every step of resolution; the
-#     over-damped wave runs fast, closer to c1 than to c2 up to H/dx = 13 and to c2 at 15.
-#   H' = 0.17, H/dx = 8/10/13/15: A/H 0.12/0.16/0.14/0.16 (1.0/1.6/1.8/2.4 dx), sigma_II
-#     0.041/0.019/0.016/0.018 (+-0.005/0.0015/0.002/0.003), bias_II -0.018/-0.006/+0.007/
-#     +0.005: falls from 8 to 10 and then stays at 0.016-0.019, within its standard error; at
+#   H' = 0.24, H/dx = 8/10/13/15/20: A/H 0.28/0.32/0.35/0.38/0.43 (2.2/3.2/4.5/5.8/8.6 dx),
+#     sigma_II 0.050/0.028/0.021/0.014/0.030 (+-0.0003/0.0015/0.0003/0.002/0.0007), bias_II
+#     +0.048/+0.026/+0.017/+0.010/-0.012: decreasing up to H/dx = 15, where the over-damped
+#     wave runs fast (closer to c1 than to c2 up to 13, to c2 at 15); at 20 the wave is still
+#     forming at the window's start: the first two speeds lie 0.066-0.073 and 0.045-0.047 c0
+#     below c2 (both seeds) while A/H falls from 0.49-0.50 to 0.38-0.39 across the window,
+#     the rest within 0.02. A window from 2.5 m
+#     past the gate (same runs) gives 0.056/0.031/0.025/0.019/0.010, falling at every step.
+#   H' = 0.17, H/dx = 8/10/13/15/20: A/H 0.12/0.16/0.14/0.16/0.17 (1.0/1.6/1.8/2.4/3.5 dx),
+#     sigma_II 0.041/0.019/0.016/0.018/0.013 (+-0.005/0.0015/0.002/0.003/0.0016), bias_II
+#     -0.018/-0.006/+0.007/+0.005/+0.000: the 13 -> 15 step is within the standard error; at
 #     13 and 15 the speeds lie below c2 early in the window and above it late (the wave still
 #     forming near the gate, the raised water ahead near the far wall, below), not at random.
-#     This crest is only 1-2.5 dx high, and c1 and c2 differ by 0.003 c0 there.
+#     A power-law fit over the ladder gives sigma_II ~ (H/dx)^-p with p = 1.07 +- 0.36
+#     (H' = 0.24: 0.70 +- 0.64, pulled by H/dx = 20).
 #   Unjittered (jit = 0, the lattice start; one run each, earlier): H' = 0.24 0.050/0.027/
 #     0.012/0.010, H' = 0.17 0.052/0.032/0.033/0.019, the crest slower (H' = 0.17, H/dx =
 #     10: bias_II -0.027 to -0.030 in all three lattice runs, -0.003 to -0.017 jittered).

@@ -484,18 +484,45 @@ def main() -> None:
     print(f"saved {args.out / 'solitary_wave.csv'} and {args.out / 'solitary_wave.png'}")
 
 
+def convergence_order(n_h, sigma) -> tuple[float, float | None]:
+    """The order ``p`` of ``sigma ~ (H/dx)^-p``: the least-squares slope of ``log sigma``
+    against ``log(H/dx)``, negated, and its standard error (None with fewer than 3 points)."""
+    x, y = np.log(np.asarray(n_h, float)), np.log(np.asarray(sigma, float))
+    if x.size < 2:
+        raise ValueError("a convergence order needs at least two resolutions")
+    slope, intercept = np.polyfit(x, y, 1)
+    if x.size < 3:
+        return float(-slope), None
+    resid = y - (slope * x + intercept)
+    se = np.sqrt(np.sum(resid**2) / (x.size - 2) / np.sum((x - x.mean()) ** 2))
+    return float(-slope), float(se)
+
+
 def report_summary(runs: list[dict], crest: str = "cap", args=None) -> dict:
     """The ``nauticle report`` summary: RMS deviation of the crest speed from c2 per run.
 
     The check "below coarser" compares sigma_II with the same column height's next coarser
-    H/dx (figure 4.4's claim: it decreases with resolution).
+    H/dx (figure 4.4's claim: it decreases with resolution); "order p (fit)", on each column
+    height's finest row, is the order of a power-law fit over all its resolutions
+    (:func:`convergence_order`, with its standard error): the trend that single steps
+    within the scatter of the metric may hide.
     """
     rows = []
     previous: dict[float, float] = {}
-    for r in sorted(runs, key=lambda r: (r[crest]["Hc"], r[crest]["nH"])):
+    ordered = sorted(runs, key=lambda r: (r[crest]["Hc"], r[crest]["nH"]))
+    series: dict[float, list] = {}
+    for r in ordered:
+        series.setdefault(r[crest]["Hc"], []).append((r[crest]["nH"], r[crest]["sigma_II"]))
+    for r in ordered:
         s = r[crest]
         coarser = previous.get(s["Hc"])
         previous[s["Hc"]] = s["sigma_II"]
+        points = series[s["Hc"]]
+        order = ""
+        if len(points) >= 2 and s["nH"] == points[-1][0]:
+            p, se = convergence_order(*zip(*points))
+            order = f"{p:.2f}" + ("" if se is None else f" ± {se:.2f}")
+            order += f" (H/dx {points[0][0]:g}-{points[-1][0]:g})"
         rows.append(
             {
                 "series": f"H' = {s['Hc']:g} m",
@@ -518,6 +545,7 @@ def report_summary(runs: list[dict], crest: str = "cap", args=None) -> dict:
                     "below coarser": ""
                     if coarser is None
                     else ("yes" if s["sigma_II"] < coarser else "no"),
+                    "order p (fit)": order,
                 },
             }
         )

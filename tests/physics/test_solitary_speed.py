@@ -88,3 +88,19 @@ def test_an_ensemble_pools_the_points_of_its_realisations():
     np.testing.assert_allclose(s["bias_II"], 0.01 * (n1 - n2) / (n1 + n2), atol=1e-6)
     assert s["sigma_II standard error"] < 1e-6  # both realisations' sigma_II are equal
     assert s["realisations"] == 2 and s["run_s"] == 15.0 and s["wall_s"] == 16.0
+
+
+def test_the_convergence_order_of_a_power_law_and_of_noisy_points():
+    n_h = np.array([8.0, 10.0, 13.0, 15.0, 20.0])
+    p, se = sw.convergence_order(n_h, 3.0 * n_h**-1.5)
+    np.testing.assert_allclose(p, 1.5, rtol=1e-12)
+    assert se < 1e-12
+    # +-10 % scatter about the same law: the order within its standard error's reach
+    rng = np.random.default_rng(3)
+    p, se = sw.convergence_order(n_h, 3.0 * n_h**-1.5 * (1 + 0.1 * rng.uniform(-1, 1, 5)))
+    assert abs(p - 1.5) < 3 * se and 0 < se < 0.5
+    p, se = sw.convergence_order(n_h[:2], [0.04, 0.02])  # two points: no error estimate
+    np.testing.assert_allclose(p, np.log(2) / np.log(10 / 8))
+    assert se is None
+    with pytest.raises(ValueError, match="two resolutions"):
+        sw.convergence_order([8.0], [0.04])
