@@ -9,7 +9,6 @@ list itself is rebuilt only when a particle moved more than ``skin/2``).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -422,11 +421,8 @@ class Interactions:
         """A list of the initial slots with one empty column and no ghosts, flagged as
         overflowed: the shapes of a state for abstract checks and descriptions, without the
         host allocation (a run that got it by mistake would reallocate at once)."""
-        r = jnp.asarray(self._r0)
-        alive = None if self._alive0 is None else jnp.asarray(self._alive0)
         cells = 1 if nb.uses_cells(self.spec) else None
-        placeholder = nb.empty_list(r, alive, 1, 0, cells)
-        return dataclasses.replace(placeholder, did_overflow=jnp.ones((), bool))
+        return nb.empty_list(self._r0, self._alive0, 1, 0, cells, overflowed=True)
 
     # --- traced hooks ---------------------------------------------------------------------------
     def begin(self, state: State, fields, presets=None) -> PairContext:

@@ -507,11 +507,28 @@ def uses_cells(spec: NeighbourSpec) -> bool:
     return _layout(spec).use_cells
 
 
-def empty_list(r, alive, capacity: int, ghost_capacity: int, cell_capacity) -> NeighbourList:
-    """A list of the given sizes that holds no neighbours (host side): ``r`` ``(N, d)``,
-    ``alive`` ``(N,)`` bool or None, ``capacity`` columns ``K``, ``ghost_capacity`` slots
-    ``G`` and the cell-list capacity (None for all-pairs candidates)."""
-    return _empty(r, _alive_mask(alive, r.shape[0]), capacity, ghost_capacity, cell_capacity)
+def empty_list(
+    r, alive, capacity: int, ghost_capacity: int, cell_capacity, overflowed: bool = False
+) -> NeighbourList:
+    """A list of the given sizes that holds no neighbours (host side, built in NumPy: no
+    XLA program): ``r`` ``(N, d)``, ``alive`` ``(N,)`` bool or None, ``capacity`` columns
+    ``K``, ``ghost_capacity`` slots ``G``, the cell-list capacity (None for all-pairs
+    candidates) and the ``did_overflow`` flag."""
+    r = np.asarray(r)
+    n, d = r.shape
+    alive = np.ones((n,), bool) if alive is None else np.asarray(alive, bool)
+    sentinel = n + ghost_capacity
+    return NeighbourList(
+        idx=jnp.asarray(np.full((n, capacity), sentinel, np.int32)),
+        ghost_src=jnp.asarray(np.full((ghost_capacity,), sentinel, np.int32)),
+        ghost_sign=jnp.asarray(np.ones((ghost_capacity, d), r.dtype)),
+        ghost_offset=jnp.asarray(np.zeros((ghost_capacity, d), r.dtype)),
+        reference=jnp.asarray(r),
+        alive=jnp.asarray(alive),
+        ghost_count=jnp.asarray(np.int32(0)),
+        did_overflow=jnp.asarray(np.bool_(overflowed)),
+        cell_capacity=cell_capacity,
+    )
 
 
 def _empty(r, alive, capacity: int, ghost_capacity: int, cell_capacity) -> NeighbourList:
