@@ -72,7 +72,9 @@
 #     resolutions: the crest decays on the way (H' = 0.17: A/H 0.054/0.080/0.071, i.e. 0.4-0.9
 #     dx, at H/dx = 8/10/13; H' = 0.24: 0.144/0.165/0.179) and runs 0.05-0.15 c0 faster than
 #     c2 of its height (bias_II +0.145/+0.117/+0.098 and +0.076/+0.073/+0.052; sigma_II
-#     0.201/0.135/0.109 and 0.124/0.124/0.059), so the check uses Lc = 5.
+#     0.201/0.135/0.109 and 0.124/0.124/0.059), so the check uses Lc = 5. At H/dx = 20
+#     (H' = 0.24 only, one run of 65 min): A/H 0.25, bias_II +0.038, sigma_II 0.039 (sigma_I
+#     0.031): still falling with resolution there, three times the dissertation's figure.
 #   - sound speed: at H/dx = 13, H' = 0.24 (Lc = 3), cfac = 20 with alpha = 0.04 and
 #     delta = 0.2 (the alpha h c and delta h c of cfac = 40) gives the cfac = 40 run's wave
 #     (A/H within 0.03 at 1 m and 0.01 past 1.4 m, c - c2 alike; 1.2-2.4 m: sigma_II 0.014, 0.019,
