@@ -296,7 +296,13 @@ class Program:
         )
         if neighbours is not None:
             state = state.replace(neighbours=neighbours)
-        elif self.interactions is not None:
+            return state.replace(pairs=pairmemory.initial(self.plan, state, self.dtype))
+        return self.with_neighbours(params, state)
+
+    def with_neighbours(self, params, state: State) -> State:
+        """``state`` (without a list) with its neighbour list allocated on the host, where the
+        scene has one, and fresh per-pair memories."""
+        if self.interactions is not None:
             state = self.interactions.attach(state, self.all_fields(params, state))
         return state.replace(pairs=pairmemory.initial(self.plan, state, self.dtype))
 

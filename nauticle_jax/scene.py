@@ -22,7 +22,7 @@ from sfl.errors import did_you_mean
 from sfl.evaluator import evaluate_expression
 from sfl.registry import Registry
 
-from . import auxiliary, pairmemory
+from . import auxiliary
 from .case import Case, Definition, InitialCondition, Located, Text, load_case
 from .errors import CaseError
 from .output import read_h5_frame, read_vtk
@@ -219,12 +219,8 @@ class Scene:
         positions) when this is first read, so that checking or describing a scene does not
         pay for it."""
         if self._state is None:
-            probe, prog = self._probe, self.program
-            assert prog.interactions is not None
-            bare = probe.replace(neighbours=None, pairs={})
-            state = prog.interactions.attach(bare, prog.all_fields(self.params, bare))
-            pairs = pairmemory.initial(self.plan, state, prog.dtype)
-            self._state = state.replace(pairs=pairs)
+            bare = self._probe.replace(neighbours=None, pairs={})
+            self._state = self.program.with_neighbours(self.params, bare)
         return self._state
 
     @state.setter
