@@ -15,6 +15,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from sfl.errors import ArgumentProblem
 from sfl.evaluator import as_matrix, describe_shape, from_matrix
@@ -125,6 +126,45 @@ def neg(a):
     return -a
 
 
+def mul_host(a, b):
+    """NumPy :func:`mul` for a scaling (a scalar side); ``None`` (left to XLA) for products of
+    tensors, whose sums NumPy and XLA may round differently."""
+    if a.ndim == 0 or b.ndim == 0:
+        return mul(a, b)
+    return None
+
+
+def floor_eps_host(x):
+    """NumPy :func:`floor_eps`."""
+    return np.floor(x + EPS)
+
+
+def trunc_eps_host(x):
+    """NumPy :func:`trunc_eps`."""
+    return np.trunc(x + EPS)
+
+
+# NumPy twins of the IEEE-exact functions (same results bit for bit; the evaluator leaves
+# subnormal numbers, which XLA flushes to zero, to XLA), for values known before the run: they
+# are computed without compiling an XLA program (FunctionSpec.host). Not min, max and sgn:
+# NumPy and XLA differ there on the sign of a zero; not mod, whose a/b may be subnormal when
+# neither a, b nor the result is.
+HOST_1: dict[str, Callable[..., Any]] = {
+    "sqrt": np.sqrt,
+    "abs": np.abs,
+    "floor": floor_eps_host,
+    "trunc": trunc_eps_host,
+}
+HOST_OPERATORS: dict[str, Callable[..., Any]] = {
+    "+": add,
+    "-": sub,
+    "*": mul_host,
+    "/": div,
+    ":": hadamard,
+    "%": hdiv,
+}
+
+
 def _same2(name, fn):
     def impl(a, b):
         same_shape(f"apply {name} to", a, b)
@@ -196,11 +236,20 @@ def register(reg: Registry) -> None:
         "%": (hdiv, "term-by-term division (equal shapes)"),
     }
     for sym, (fn, doc) in ops.items():
-        reg.register(FunctionSpec(sym, (2,), fn, doc, "operator", f"a {sym} b"))
-    reg.register(FunctionSpec("neg", (1,), neg, "negation", "operator", "-a"))
+        host = HOST_OPERATORS.get(sym)
+        reg.register(FunctionSpec(sym, (2,), fn, doc, "operator", f"a {sym} b", host=host))
+    reg.register(FunctionSpec("neg", (1,), neg, "negation", "operator", "-a", host=neg))
     for name, (fn, doc) in ELEMENTWISE_1.items():
         reg.register(
-            FunctionSpec(name, (1,), fn, f"element-wise {doc}", "arithmetic", f"{name}(x)")
+            FunctionSpec(
+                name,
+                (1,),
+                fn,
+                f"element-wise {doc}",
+                "arithmetic",
+                f"{name}(x)",
+                host=HOST_1.get(name),
+            )
         )
     for name, (fn, doc, sig) in ELEMENTWISE_2.items():
         reg.register(FunctionSpec(name, (2,), _same2(name, fn), doc, "arithmetic", sig))

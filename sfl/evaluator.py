@@ -162,12 +162,19 @@ class Context:
         return jnp.broadcast_to(data, (self.n,) + tuple(data.shape))
 
 
-def lift(fn: Callable, vals: Sequence[Val]) -> Val:
+def lift(fn: Callable, vals: Sequence[Val], host: Callable | None = None) -> Val:
     """Apply a single-particle tensor function to values, mapping over the particle axis.
 
-    If every input is known before the run the result is too (computed eagerly).
+    If every input is known before the run the result is too, computed eagerly: by ``host``
+    (``fn``'s NumPy twin, see :class:`~sfl.registry.FunctionSpec`) where one is given, the
+    inputs are single tensors of one floating dtype and it does not decline (return
+    ``None``); otherwise by ``fn`` (one small XLA program per operation, shape and dtype).
     """
     per_particle = any(v.per_particle for v in vals)
+    if host is not None and not per_particle and _host_ready(vals):
+        out = _on_host(host, [v.data for v in vals])
+        if out is not None:
+            return Val(out)
 
     def call(*datas):
         if not per_particle:
@@ -180,6 +187,32 @@ def lift(fn: Callable, vals: Sequence[Val]) -> Val:
             out = call(*[jnp.asarray(v.data) for v in vals])
         return Val(np.asarray(out), per_particle)
     return Val(call(*[v.data for v in vals]), per_particle)
+
+
+def _host_ready(vals: Sequence[Val]) -> bool:
+    """Whether every value is a known NumPy array of one floating dtype (the host path)."""
+    dtypes = {v.data.dtype for v in vals if isinstance(v.data, np.ndarray)}
+    if len(dtypes) != 1 or any(v.static is None for v in vals):
+        return False
+    return bool(np.issubdtype(dtypes.pop(), np.floating))
+
+
+def _subnormal(x: np.ndarray) -> bool:
+    return bool(np.any((x != 0) & (np.abs(x) < np.finfo(x.dtype).tiny)))
+
+
+def _on_host(host: Callable, datas: list[np.ndarray]) -> np.ndarray | None:
+    """``host(*datas)`` as XLA would compute it, or None to leave it to XLA: XLA on the CPU
+    flushes subnormal numbers to zero, NumPy does not, so a subnormal input or result goes
+    to XLA; NumPy's floating-point warnings are silenced (XLA gives inf and nan silently)."""
+    if any(_subnormal(d) for d in datas):
+        return None
+    with np.errstate(all="ignore"):
+        out = host(*datas)
+    if out is None:
+        return None
+    out = np.asarray(out)
+    return None if _subnormal(out) else out
 
 
 def _problem_to_error(problem: ArgumentProblem, call_span, arg_nodes) -> SFLError:
@@ -241,7 +274,7 @@ def _evaluate_call(node: Call, ctx: Context) -> Val:
             )
     try:
         if spec.kind == "elementwise":
-            return lift(spec.impl, args)
+            return lift(spec.impl, args, spec.host)
         return spec.impl(ctx, node, args)
     except ArgumentProblem as problem:
         raise _problem_to_error(problem, node.span, node.args) from None
@@ -255,7 +288,7 @@ def _evaluate_operator(op: str, node: Node, operands: Sequence[Node], ctx: Conte
     spec = ctx.registry.operators[op]
     args = [evaluate(a, ctx) for a in operands]
     try:
-        return lift(spec.impl, args)
+        return lift(spec.impl, args, spec.host)
     except ArgumentProblem as problem:
         span = getattr(node, "op_span", node.span)
         if problem.arg is not None:
@@ -296,7 +329,10 @@ def _evaluate_tensor(node: Tensor, ctx: Context) -> Val:
     def build(*xs):
         return jnp.stack([jnp.asarray(x) for x in xs]).reshape(shape)
 
-    return lift(build, comps)
+    def build_host(*xs):
+        return np.stack(xs).reshape(shape)
+
+    return lift(build, comps, build_host)
 
 
 def evaluate(node: Node, ctx: Context) -> Val:

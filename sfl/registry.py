@@ -41,6 +41,13 @@ class FunctionSpec:
     ``()``, ``(n,)``, ``(1, n)`` or ``(r, c)``) and is lifted over particles automatically.
     ``kind == "special"``: ``impl(ctx, call, args)`` receives the evaluation context, the call
     node and the evaluated arguments (:class:`~sfl.evaluator.Val`) and returns a ``Val``.
+
+    ``host`` (elementwise only, optional): the same function on NumPy arrays, for values
+    known before the run (constants, literals), so that they are computed without an XLA
+    program. It must give bit-for-bit the results of ``impl`` (IEEE-exact operations only:
+    ``+ - * /``, ``sqrt``, ``floor``, comparisons; not ``pow`` or transcendental functions,
+    whose XLA and NumPy versions may differ in the last bit) and may return ``None`` to leave
+    a case to ``impl``.
     """
 
     name: str
@@ -54,6 +61,7 @@ class FunctionSpec:
     history_args: tuple[int, ...] = ()  # must be symbols; their previous level is read
     random: bool = False  # draws from the carried PRNG key
     requires: tuple[Any, ...] = ()  # requirement objects for the engine (see module doc)
+    host: Callable[..., Any] | None = None  # NumPy twin of impl for known values (see above)
 
     def arity_text(self) -> str:
         """Human-readable accepted argument counts, e.g. ``"2"`` or ``"1 or 2"``."""
