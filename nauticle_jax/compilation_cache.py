@@ -12,6 +12,9 @@ Where (the setting a user changes, documented in the README):
 * ``NAUTICLE_JAX_CACHE=off`` (or ``0``, ``no``, ``false``, empty): no persistent cache;
 * unset: ``$XDG_CACHE_HOME/nauticle-jax/xla``, by default ``~/.cache/nauticle-jax/xla``.
 
+The same directory keeps the SFL parser's tables (:data:`PARSER_FILE`), so that a fresh
+process does not analyse the grammar again (~60 ms).
+
 A cache directory the user gave JAX itself (``JAX_COMPILATION_CACHE_DIR`` or
 ``jax.config.update("jax_compilation_cache_dir", ...)``) is respected and left alone,
 together with JAX's thresholds for what is worth caching. The library does not switch the
@@ -24,7 +27,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import sfl.parser
+
 ENV = "NAUTICLE_JAX_CACHE"
+PARSER_FILE = "sfl-grammar.lark.pickle"
+"""The file in the cache directory that holds the SFL parser's tables (sfl.parser.use_cache);
+not named ``*-cache``, which JAX takes for its own entries."""
 _OFF = {"", "0", "off", "no", "false", "none"}
 
 
@@ -54,7 +62,8 @@ def enable(path: str | os.PathLike | None = None) -> Path | None:
     Every program is cached, however quick its compilation (JAX's default keeps only those
     over one second, which would leave out the many small programs of a scene's loading).
     Call it before the first compilation: JAX fixes its cache when it compiles the first
-    program of the process.
+    program of the process. Where it switches JAX's cache on it also keeps the SFL parser's
+    tables there (:func:`sfl.parser.use_cache`), before the first parse.
     """
     import jax
 
@@ -71,4 +80,5 @@ def enable(path: str | os.PathLike | None = None) -> Path | None:
     jax.config.update("jax_compilation_cache_dir", str(target))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    sfl.parser.use_cache(target / PARSER_FILE)
     return target

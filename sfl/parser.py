@@ -38,6 +38,24 @@ _TERMINALS = {
 _OPERATORS = {"PLUS", "MINUS", "STAR", "SLASH", "COLON", "PERCENT", "CIRCUMFLEX"}
 
 
+_CACHE: str | None = None  # where lark keeps the analysed grammar (see use_cache)
+
+
+def use_cache(path: str | Path | None) -> None:
+    """Keep the parser's analysed grammar in the file ``path`` (``None``: analyse it again in
+    every process, the default).
+
+    Building the LALR tables of the grammar takes ~60 ms of every process that parses; lark
+    can keep them in a file instead (``Lark(cache=path)``), which it checks against a hash of
+    the grammar, its options and the lark and Python versions, and rebuilds when stale or
+    unreadable. The command line sets it beside its compilation cache
+    (:func:`nauticle_jax.compilation_cache.enable`). Call it before the first parse.
+    """
+    global _CACHE
+    _CACHE = None if path is None else str(path)
+    _lark.cache_clear()
+
+
 @functools.cache
 def _lark() -> Lark:
     grammar = (Path(__file__).with_name("grammar.lark")).read_text()
@@ -47,6 +65,7 @@ def _lark() -> Lark:
         start=["start", "equation"],
         propagate_positions=True,
         maybe_placeholders=True,
+        cache=_CACHE if _CACHE is not None else False,
     )
 
 

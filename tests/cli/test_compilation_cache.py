@@ -55,6 +55,7 @@ def test_a_second_check_compiles_nothing_new(tmp_path):
     assert first.returncode == 0, first.stderr
     after_first = _entries(cache)
     assert len(after_first) > 10  # the scene's loading compiles dozens of programs
+    assert compilation_cache.PARSER_FILE in after_first  # the SFL parser's tables
     second = _nauticle("check", str(SCENE), env={"NAUTICLE_JAX_CACHE": str(cache)})
     assert second.returncode == 0, second.stderr
     assert _entries(cache) == after_first

@@ -416,3 +416,27 @@ def test_too_deep_nesting_is_a_syntax_error():
         sfl.parse("sin(" * 300 + "1" + ")" * 300)
     # parentheses alone do not nest the tree
     assert sfl.parse("(" * 300 + "1" + ")" * 300).root == sfl.parse("1").root
+
+
+def test_the_parser_tables_are_kept_in_a_cache_file_that_may_be_stale(tmp_path):
+    """``use_cache``: the first parser writes its tables; a later one reads them; a corrupt or
+    foreign file is rebuilt, never an error."""
+    from sfl import parser
+
+    path = tmp_path / "grammar.pickle"
+    try:
+        parser.use_cache(path)
+        assert sfl.parse("a + 2*b").root == sfl.parse("a+2*b").root
+        assert path.stat().st_size > 1000
+        written = path.read_bytes()
+        parser.use_cache(path)  # a new process, as far as the parser knows
+        assert sfl.to_text(sfl.parse("sqrt(x)^2").root) == "sqrt(x)^2"
+        assert path.read_bytes() == written  # read, not rebuilt
+        path.write_bytes(b"not a cache\n")
+        parser.use_cache(path)
+        assert sfl.to_text(sfl.parse("(a+b)*c").root) == "(a + b) * c"
+        rebuilt = path.read_bytes()  # rebuilt and written again, under the same hash
+        assert rebuilt.split(b"\n")[0] == written.split(b"\n")[0] and len(rebuilt) > 1000
+    finally:
+        parser.use_cache(None)
+    assert parser._lark().options.cache is False
