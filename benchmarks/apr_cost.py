@@ -10,11 +10,13 @@ per second.
    a cost measurement, not a physical scene), once in every step (the original's schedule)
    and once in every 10th step (the schedule of cases/taylor_green_refined.yaml and
    cases/dam_break_refined.yaml). Median frame time side by side in one process, the ratio
-   to the plain scene, and the splits and merges per second of the active runs. Each block
-   that changes the particles rebuilds the neighbour list (the merger searches its partners
-   on a list that holds the step's daughters), and a rebuild costs about 4.6 steps with idle
-   blocks here (14.5 against 3.1 ms on an idle machine; split only 14.1, merge only 14.7,
-   both 30.0 ms per step): the rebuilds are most of the cost of an active step. A stress
+   to the plain scene, and the splits and merges per second of the active runs. A step whose
+   blocks change the particles rebuilds the neighbour list once, for its equations (the
+   merger searches its partners on the list as it was before the step's splits: until
+   then a step with splits and merges rebuilt it twice), and a rebuild costs about 4.6
+   steps with idle blocks here (14.5 against 3.1 ms on an idle machine; split only 14.1,
+   merge only 14.7, both 30.0 ms per step before the change): the rebuilds are most of
+   the cost of an active step. A stress
    test, not the figure for users: the SPH sums take the constant mass, so every daughter
    counts as a whole particle, the flow is disturbed, and the skin test rebuilds the list
    about three times as often as in the plain scene (13 rebuilds in a 33-step frame

@@ -106,6 +106,23 @@ class PairContext:
         real = valid & (idx < self.nl.n_particles) & (dist < self.owner.radius)
         return jnp.where(real, idx, -1), dist, real
 
+    def neighbours_before_arrivals(self):
+        """:meth:`real_neighbours` and ``r_ji`` on the list as it was before the particles that
+        came since its build (:func:`~nauticle_jax.neighbours.update_for_moves`: rebuilt
+        only if particles moved): ``(slots, dist, real, r_ji)``. The pairs of particles alive
+        at the build and now are all there; particles placed since (this step's daughters)
+        have none and are no one's neighbour, those removed since are masked. Nothing is
+        cached: the step's equations still get a list with every particle."""
+        spec, nl = self.owner.spec, self.nl
+        if self.moved:
+            nl = nb.update_for_moves(spec, nl, self.r, self.alive)
+        r_ji, dist, mask = nb.pair_geometry(spec, nl, self.r)
+        n = nl.n_particles
+        real = mask & (dist > SELF_DISTANCE) & (nl.idx < n) & (dist < self.owner.radius)
+        if self.alive is not None:  # particles removed since the build
+            real = real & jnp.take(self.alive, nl.idx, mode="fill", fill_value=False)
+        return jnp.where(real, nl.idx, -1), dist, real, r_ji
+
     def is_asymmetric(self, name: str) -> bool:
         return name in self.owner.asymmetric
 

@@ -5,7 +5,12 @@ Inside the jitted step, vectorised over all candidates:
 1. ``condition`` selects the living candidates; partners must satisfy
    ``neighbor_condition`` and be closer than their ``max_neighbor_distance``. Each candidate
    takes its two nearest such neighbours from the neighbour list (within its radius, the
-   original's cell stencil; mirrored ghosts are not partners).
+   original's cell stencil; mirrored ghosts are not partners), as the list was before the
+   particles the step's earlier blocks placed (a splitter's daughters, an emitter's
+   particles; :meth:`~nauticle_jax.interactions.PairContext.neighbours_before_arrivals`):
+   they are neither partners nor candidates with partners until the next step, and the list
+   is not rebuilt for them (it is rebuilt if particles moved). The original's merger also
+   searches the cell lists of the step's start, which do not hold the daughters.
 2. Triplets that share no particle are chosen in parallel
    (:func:`~nauticle_jax.merging.resolve_triplets`, the same selection as the original's
    serial pass in index order).
@@ -160,7 +165,8 @@ def _merge(program, ctx, block, values, wants) -> None:
             f"the merger's velocity_field '{block.velocity_field}' must be a vector field like r",
             hint=f"at {block.where}",
         )
-    slots, dist, real = pc.real_neighbours()  # (N, K)
+    # partners from the list as it was before this step's newcomers (no rebuild for them)
+    slots, dist, real, r_ji = pc.neighbours_before_arrivals()  # (N, K)
     safe = jnp.where(real, slots, 0)
     partner_ok = (
         real
@@ -178,7 +184,6 @@ def _merge(program, ctx, block, values, wants) -> None:
         chosen = merging.resolve_triplets(
             me, partners[:, 0], partners[:, 1], wants, num_particles=n
         )
-    r_ji, _, _ = pc.geometry()
     r = fields["r"]  # (N, d): merging scenes are 2-D or 3-D (plan.py)
     offsets = jnp.take_along_axis(r_ji, col[:, :, None], axis=1)  # (N, count, d)
     x = jnp.concatenate([r[:, None, :], r[:, None, :] + offsets], axis=1)

@@ -74,6 +74,7 @@ __all__ = [
     "NeighbourList",
     "allocate",
     "update",
+    "update_for_moves",
     "extended_positions",
     "pair_geometry",
     "gather",
@@ -613,16 +614,37 @@ def update(spec: NeighbourSpec, nl: NeighbourList, r, alive=None) -> NeighbourLi
         The (possibly rebuilt) :class:`NeighbourList`, same shapes and static fields.
     """
     r = lax.stop_gradient(jnp.asarray(r, nl.reference.dtype))
-    n = nl.idx.shape[0]
-    if r.shape != nl.reference.shape:
-        raise ValueError(f"positions must have shape {nl.reference.shape}; got {r.shape}")
     given = alive
-    alive = _alive_mask(alive, n)
-    dr = spec.domain.displacement(r, nl.reference)
-    threshold = jnp.asarray((0.5 * spec.skin) ** 2, r.dtype)
-    moved = jnp.any(alive & (jnp.sum(dr * dr, axis=1) > threshold))
+    alive = _alive_mask(alive, nl.idx.shape[0])
+    moved = _moved(spec, nl, r, alive)
     changed = jnp.any(alive != nl.alive)
     return lax.cond(moved | changed, lambda: _rebuild(spec, nl, r, given), lambda: nl)
+
+
+def update_for_moves(spec: NeighbourSpec, nl: NeighbourList, r, alive=None) -> NeighbourList:
+    """:func:`update` that ignores particles coming and going since the last build.
+
+    Rebuilds (as :func:`update`) only when a particle alive both at the last build and now
+    moved more than ``skin/2``. Otherwise the list is returned as it is: it then holds every
+    pair of particles alive at both times within ``radius``, while the rows of particles
+    born since are empty and particles dead since still appear as columns (mask them with
+    the current alive mask). For a block that must not pay a rebuild for the particles the
+    step's earlier blocks placed (the merger after a splitter).
+    """
+    r = lax.stop_gradient(jnp.asarray(r, nl.reference.dtype))
+    given = alive
+    alive = _alive_mask(alive, nl.idx.shape[0])
+    moved = _moved(spec, nl, r, alive & nl.alive)
+    return lax.cond(moved, lambda: _rebuild(spec, nl, r, given), lambda: nl)
+
+
+def _moved(spec: NeighbourSpec, nl: NeighbourList, r, alive) -> jax.Array:
+    """Whether a particle of ``alive`` moved more than ``skin/2`` since the list's build."""
+    if r.shape != nl.reference.shape:
+        raise ValueError(f"positions must have shape {nl.reference.shape}; got {r.shape}")
+    dr = spec.domain.displacement(r, nl.reference)
+    threshold = jnp.asarray((0.5 * spec.skin) ** 2, r.dtype)
+    return jnp.any(alive & (jnp.sum(dr * dr, axis=1) > threshold))
 
 
 def extended_positions(spec: NeighbourSpec, nl: NeighbourList, r) -> jax.Array:

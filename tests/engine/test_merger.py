@@ -639,3 +639,69 @@ def test_the_nearest_partners_are_the_columns_top_k_picks(count, columns):
     np.testing.assert_array_equal(np.asarray(col), np.minimum(np.asarray(ref), columns - 1))
     np.testing.assert_array_equal(np.asarray(found), np.isfinite(np.asarray(neg)))
     assert col.dtype == jnp.int32 and col.shape == (400, count)
+
+
+ARRIVALS = """
+simulation:
+  case:
+    workspace:
+      variables:
+        - dt: 0.1
+        - T: 0
+      particle_system:
+        capacity: 12
+        domain: {cell_size: 0.3|0.3, minimum: 0|0, maximum: 10|10, boundary: cutoff|cutoff}
+        grid: {gid: 0, file: points.txt}
+      fields:
+        - h: 0.2
+        - m: 0
+          file: m.txt
+        - v: 0|0
+        - sel: 0
+          file: sel.txt
+        - split: 0
+          file: split.txt
+    equations:
+      - clock: T = T + dt
+  splitter:
+    condition: gt(split, 0.5)
+    daughters: 3
+    parent: 0
+    separation_parameter: 0.5
+    rotation: 0
+  merger:
+    condition: gt(sel, 0.5)
+  parameter_space:
+    simulated_time: 0.1
+    print_interval: 0.1
+"""
+
+
+def test_a_merger_after_a_splitter_does_not_see_the_steps_daughters(tmp_path, monkeypatch):
+    """The merger searches the list as it was before the step's splits (as the original,
+    whose merger searches the cell lists of the step's start), and the list is not rebuilt
+    for it: the candidate A (mass 1) merges with the old particles B (2, at 0.25) and C (4, at
+    0.27), not with the daughter of P (9, split 1 -> 3 of mass 3) that lands 0.1 from A. On a
+    list rebuilt with the daughters (the engine before this rule) A would take that daughter
+    and B."""
+    write(tmp_path, "points.txt", [[1.0, 1.0], [1.25, 1.0], [1.0, 1.27], [0.8, 1.0]])
+    write(tmp_path, "m.txt", [1.0, 2.0, 4.0, 9.0])
+    write(tmp_path, "sel.txt", [1, 0, 0, 0])
+    write(tmp_path, "split.txt", [0, 0, 0, 1])
+
+    def masses():
+        scene = Scene(case_from_text(ARRIVALS, file=tmp_path / "scene.yaml"))
+        state = scene.run().state
+        a = np.asarray(state.alive)
+        assert int(state.counters["merged"]) == 1
+        return sorted(np.asarray(state.fields["m"])[a].tolist())
+
+    assert masses() == [3.0, 3.0, 3.0, 3.5, 3.5]  # three daughters, A + B + C merged
+
+    from nauticle_jax.interactions import PairContext
+
+    def with_daughters(pc):
+        return (*pc.real_neighbours(), pc.geometry()[0])
+
+    monkeypatch.setattr(PairContext, "neighbours_before_arrivals", with_daughters)
+    assert masses() == [3.0, 3.0, 3.0, 3.0, 4.0]  # A + daughter + B merged, C kept
