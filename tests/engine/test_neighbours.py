@@ -32,6 +32,7 @@ from nauticle_jax.neighbours import (
     mirror_patterns,
     pair_geometry,
     update,
+    update_for_moves,
 )
 
 pair_geometry_jit = jax.jit(pair_geometry, static_argnums=0)
@@ -717,3 +718,34 @@ def test_all_pairs_compaction_gives_jaxmds_own_lists_in_its_order(dim):
         assert bool(overflow) == overflows
         expected = np.asarray(ref.idx)[:, :k]
         np.testing.assert_array_equal(np.asarray(idx), np.where(expected < m, expected, m))
+
+
+# ------------------------------------------------------------------------- update_for_moves
+def test_update_for_moves_keeps_the_list_for_arrivals_and_departures_only():
+    """Particles that come and go do not rebuild the list (newcomers get empty rows, the
+    departed stay as columns); a move beyond skin/2 of a particle alive at both times does,
+    and the rebuilt list is :func:`update`'s."""
+    spec = NeighbourSpec(Domain((0.0, 0.0), (1.0, 1.0), ("periodic", "periodic")), 0.12, 0.03)
+    r = lattice_positions("2d-periodic|symmetric", dx=0.05, lower=(0.0, 0.0), upper=(1.0, 1.0))
+    alive = np.ones(r.shape[0], bool)
+    alive[::7] = False
+    nl = allocate(spec, r, jnp.asarray(alive))
+    later = alive.copy()
+    later[::7] = True  # newcomers
+    later[3] = False  # departed
+    fn = jax.jit(update_for_moves, static_argnums=0)
+    kept = fn(spec, nl, jnp.asarray(r), jnp.asarray(later))
+    np.testing.assert_array_equal(np.asarray(kept.idx), np.asarray(nl.idx))
+    assert np.all(np.asarray(kept.idx)[::7] == nl.sentinel)  # no row for a newcomer
+    assert np.any(np.asarray(kept.idx) == 3)  # the departed is still a column
+    rebuilt = update_jit(spec, nl, jnp.asarray(r), jnp.asarray(later))
+    assert not np.array_equal(np.asarray(rebuilt.idx), np.asarray(nl.idx))
+    moved = np.array(r)
+    moved[::7] = np.mod(moved[::7] + 0.2, 1.0)  # newcomers far from their slots' references:
+    kept = fn(spec, nl, jnp.asarray(moved), jnp.asarray(later))  # still no rebuild
+    np.testing.assert_array_equal(np.asarray(kept.idx), np.asarray(nl.idx))
+    moved[1] += 0.02  # one old particle beyond skin/2 = 0.015: a full rebuild
+    again = fn(spec, nl, jnp.asarray(moved), jnp.asarray(later))
+    expected = update_jit(spec, nl, jnp.asarray(moved), jnp.asarray(later))
+    np.testing.assert_array_equal(np.asarray(again.idx), np.asarray(expected.idx))
+    assert_matches_oracle(spec, again, moved, later)
