@@ -44,10 +44,11 @@ class FunctionSpec:
 
     ``host`` (elementwise only, optional): the same function on NumPy arrays, for values
     known before the run (constants, literals), so that they are computed without an XLA
-    program. It must give bit-for-bit the results of ``impl`` (IEEE-exact operations only:
-    ``+ - * /``, ``sqrt``, ``floor``, comparisons; not ``pow`` or transcendental functions,
-    whose XLA and NumPy versions may differ in the last bit) and may return ``None`` to leave
-    a case to ``impl``.
+    program. It must give bit-for-bit the results of ``impl`` (single IEEE-exact operations
+    such as ``+ - * /``, ``sqrt``, ``floor``; not ``pow`` or transcendental functions, whose
+    XLA and NumPy versions may differ in the last bit) and may return ``None`` to leave a
+    case to ``impl``; the evaluator leaves subnormal numbers, which XLA flushes to zero, to
+    ``impl``.
     """
 
     name: str
