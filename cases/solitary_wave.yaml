@@ -20,15 +20,16 @@
 #     | etaq: the same at x = 0.5 m (the still-water depth before the wave comes)
 #     | the highest particle at the far wall.
 #
-# Checks: benchmarks/validation/solitary_wave.py (docs/validation/solitary_wave.*): crest speed
-# c/sqrt(gH) against amplitude A/H, compared with c1 = 1 + A/2H (KdV) and c2 = c1 - 3A^2/20H^2
-# (Laitone), with the dissertation's moving average (0.1 s) and central differences (±0.1 s),
-# run with Lc = 5 and measured from 2 m past the gate to 1.5 m before the far wall (the
-# dissertation: 4-9 m past the gate of a 10 m channel). Each point of the ladder is two
+# Checks: benchmarks/validation/solitary_wave.py (docs/validation/solitary_wave_10m.* and
+# solitary_wave.*): crest speed c/sqrt(gH) against amplitude A/H, compared with c1 = 1 + A/2H
+# (KdV) and c2 = c1 - 3A^2/20H^2 (Laitone), with the dissertation's moving average (0.1 s) and
+# central differences (±0.1 s), run in the dissertation's channel (Lc = 10, from 4 m past the
+# gate to 1.5 m before the far wall; the dissertation: 4-9 m past the gate) and with Lc = 5
+# (from 2 m past the gate to 1.5 m before the far wall). Each point of the ladder is two
 # realisations (jit = 1e-3, rseed = 1 and 2) pooled: one run's sigma_II is mostly scatter that
 # depends on round-off (at H' = 0.17, H/dx = 10: 0.017-0.024 for three seeds, 0.032-0.041 for
 # three unjittered runs that differ only in the frame length or in the compiled program).
-# Measured (cfac = 20, crest tracker xh/eta; sigma_II, sigma_I: RMS deviations from c2 and c1
+# Measured with Lc = 5 (cfac = 20, crest tracker xh/eta; sigma_II, sigma_I: RMS deviations from c2 and c1
 # over c0, pooled; bias_II: mean of c - c2; +-: the standard error over the two seeds):
 #   H' = 0.24, H/dx = 8/10/13/15/20: A/H 0.28/0.32/0.35/0.38/0.43 (2.2/3.2/4.5/5.8/8.6 dx),
 #     sigma_II 0.050/0.028/0.021/0.014/0.030 (+-0.0003/0.0015/0.0003/0.002/0.0007), bias_II
@@ -68,13 +69,15 @@
 #     0.9-1.1 m at Lc = 3) the crest then runs 0.03-0.05 c0 faster than c2 (the H' = 0.17
 #     cap tracker fails there altogether), hence the window's end 1.5 m before the wall.
 #   - the dissertation's 10 m channel (Lc = 10, window from 4 m past the gate to 1.5 m before
-#     the far wall, seed 1; `--Lc 10 --start 4 --realisations 1`) is too long for these
-#     resolutions: the crest decays on the way (H' = 0.17: A/H 0.054/0.080/0.071, i.e. 0.4-0.9
-#     dx, at H/dx = 8/10/13; H' = 0.24: 0.144/0.165/0.179) and runs 0.05-0.15 c0 faster than
-#     c2 of its height (bias_II +0.145/+0.117/+0.098 and +0.076/+0.073/+0.052; sigma_II
-#     0.201/0.135/0.109 and 0.124/0.124/0.059), so the check uses Lc = 5. At H/dx = 20
-#     (H' = 0.24 only, one run of 65 min): A/H 0.25, bias_II +0.038, sigma_II 0.039 (sigma_I
-#     0.031): still falling with resolution there, three times the dissertation's figure.
+#     the far wall; `--nH 8 10 13 20 --Lc 10 --start 4 --cached-only`, two seeds, one at
+#     H/dx = 20): sigma_II falls at every step for both columns, H' = 0.17 0.212/0.139/0.107/
+#     0.065 (+-0.011/0.004/0.002/-, order 1.25 +- 0.11), H' = 0.24 0.174/0.112/0.056/0.039
+#     (+-0.044/0.012/0.002/-, order 1.65 +- 0.29), but the crest decays on the way (H' = 0.17:
+#     A/H 0.055/0.077/0.072/0.103, i.e. 0.4-2 dx; H' = 0.24: 0.145/0.163/0.180/0.253) and runs
+#     faster than c2 of its height (bias_II +0.157/+0.123/+0.098/+0.061 and +0.088/+0.070/
+#     +0.050/+0.038): the deviation is mostly that bias, 3-18 times the dissertation's
+#     largest (0.012). At H/dx = 20 a run takes 40-57 min alone (3,910 and 4,460 s beside
+#     other work).
 #   - sound speed: at H/dx = 13, H' = 0.24 (Lc = 3), cfac = 20 with alpha = 0.04 and
 #     delta = 0.2 (the alpha h c and delta h c of cfac = 40) gives the cfac = 40 run's wave
 #     (A/H within 0.03 at 1 m and 0.01 past 1.4 m, c - c2 alike; 1.2-2.4 m: sigma_II 0.014, 0.019,

@@ -42,17 +42,17 @@ jittered by ``--jitter`` dx (1e-3) from seeds 1, 2, ...; sigma_II and bias_II ar
 pooled points of all of them, with each realisation's own sigma_II and the standard error of
 their mean.
 
-Writes docs/validation/solitary_wave.csv (one row per point and estimator), .png (c/sqrt(gH)
-against A/H with the c1 and c2 curves, as fig. 4.3, and sigma_II against H/dx, as fig. 4.4)
-and .json (the command, the machine, a summary per run). The crest series of each run are
-kept in benchmarks/results/solitary_wave/ (not committed); ``--reuse`` reads them instead of
-running again. ``--fast`` (CI: ``nauticle report --run --fast``) is a smoke run of the
-pipeline, H' = 0.24 m at H/dx = 6 in a 2.5 m channel, ~30 s; its numbers are not a
-validation. ::
+Writes docs/validation/NAME.csv (``--name``, solitary_wave by default; one row per point and
+estimator), .png (c/sqrt(gH) against A/H with the c1 and c2 curves, as fig. 4.3, and
+sigma_II against H/dx, as fig. 4.4) and .json (the command, the machine, a summary per
+run). The crest series of each run are kept in benchmarks/results/solitary_wave/ (not
+committed); ``--reuse`` reads them instead of running again. ``--fast`` (CI: ``nauticle
+report --run --fast``) is a smoke run of the pipeline, H' = 0.24 m at H/dx = 6 in a 2.5 m
+channel, ~30 s; its numbers are not a validation. ::
 
     python benchmarks/validation/solitary_wave.py [--nH 10 13 15] [--Hc 0.17 0.24] [--Lc 5]
         [--start 2.0] [--stop 1.5] [--speed central|fit] [--realisations 2] [--jitter 1e-3]
-        [--set cfac=40 ...] [--reuse] [--cached-only]
+        [--set cfac=40 ...] [--reuse] [--cached-only] [--out docs/validation] [--name NAME]
 """
 
 from __future__ import annotations
@@ -360,6 +360,11 @@ def main() -> None:
     )
     ap.add_argument("--jitter", type=float, default=1e-3, help="initial position jitter, over dx")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "validation")
+    ap.add_argument(
+        "--name",
+        default="solitary_wave",
+        help="stem of the files written into --out (NAME.json, .csv, .png)",
+    )
     ap.add_argument("--cache", type=Path, default=RESULTS / "solitary_wave")
     ap.add_argument("--reuse", action="store_true", help="read cached runs instead of running")
     ap.add_argument(
@@ -453,7 +458,7 @@ def main() -> None:
             print(f"    {k}: {v['cap']} / {v['highest']}")
 
     args.out.mkdir(parents=True, exist_ok=True)
-    with open(args.out / "solitary_wave.csv", "w", newline="") as f:
+    with open(args.out / f"{args.name}.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["crest", "Hc", "nH", "seed", "t", "x", "A/H", "c/c0", "c1/c0", "c2/c0"])
         for r in runs:
@@ -465,7 +470,7 @@ def main() -> None:
                     row = [method, s["Hc"], s["nH"], int(p["seed"][k])]
                     w.writerow(row + [f"{v:.6g}" for v in values])
     results = [(r["summary"][figure_key], r["points"][figure_key]) for r in runs]
-    plot(results, args.out / "solitary_wave.png", figure_key)
+    plot(results, args.out / f"{args.name}.png", figure_key)
 
     def shown(v):
         if not isinstance(v, Path):
@@ -480,8 +485,8 @@ def main() -> None:
         "left out (not run)": left_out,
         "summary": report_summary([r["summary"] for r in runs], figure_key, args),
     }
-    print(f"saved {save('solitary_wave', payload, args.out / 'solitary_wave.json')}")
-    print(f"saved {args.out / 'solitary_wave.csv'} and {args.out / 'solitary_wave.png'}")
+    print(f"saved {save(args.name, payload, args.out / f'{args.name}.json')}")
+    print(f"saved {args.out / f'{args.name}.csv'} and {args.out / f'{args.name}.png'}")
 
 
 def convergence_order(n_h, sigma) -> tuple[float, float | None]:
@@ -549,20 +554,23 @@ def report_summary(runs: list[dict], crest: str = "cap", args=None) -> dict:
                 },
             }
         )
-    where = ""
+    where, channel, name = "", "", "solitary_wave"
     if args is not None:
         where = (
             f"; L = {args.Lc:g} m channel, window from {args.start:g} m past the gate to "
-            f"{args.stop:g} m before the far wall; the points of {args.realisations} "
-            f"realisation(s) pooled, initial positions jittered by {args.jitter:g} dx"
+            f"{args.stop:g} m before the far wall; the points of up to {args.realisations} "
+            f"realisation(s) pooled (the column realisations), initial positions jittered by "
+            f"{args.jitter:g} dx"
         )
+        channel, name = f", {args.Lc:g} m channel", args.name
     return {
-        "title": "Solitary wave in a wave channel (dissertation chapter 4, figures 4.3-4.4)",
+        "title": f"Solitary wave in a wave channel{channel} (dissertation chapter 4, "
+        "figures 4.3-4.4)",
         "reference": "first-order (KdV) c1 = c0(1 + A/2H) and second-order (Laitone) "
         "c2 = c0(1 + A/2H - 3A^2/20H^2), c0 = sqrt(gH)",
         "metric": f"RMS deviation of the crest speed from c2, over c0 ({crest} tracker{where})",
         "rows": rows,
-        "figure": "solitary_wave.png",
+        "figure": f"{name}.png",
     }
 
 
