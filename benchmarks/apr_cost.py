@@ -21,10 +21,12 @@ per second.
    counts as a whole particle, the flow is disturbed, and the skin test rebuilds the list
    about three times as often as in the plain scene (13 rebuilds in a 33-step frame
    against 3). The particles also crowd: every variant runs with a neighbour list fitted to
-   its frame, as a run refits after an overflow (K = 72 columns active every step, 68 every
-   10th, 45 plain), so the ratios include the wider rows. Before this was done the active
-   frames overflowed their 45 columns, and the ratios measured then (12.9 and 3.4 instead
-   of 15.2 and 6.1 on the same idle machine) were of lists that missed pairs.
+   its frame, as a run refits after an overflow (K = 72-76 columns active every step, 68
+   every 10th, 45 plain), so the ratios include the wider rows. Before this was done the
+   active frames overflowed their 45 columns, and the ratios measured then (12.9 and 3.4
+   instead of 15.2 and 6.1 on the same idle machine) were of lists that missed pairs; with
+   one rebuild per active step instead of two they are 11.1 and 4.5
+   (docs/benchmarks/apr_cost.json).
 2. The scene users run, cases/taylor_green_refined.yaml (split 1 -> 4 inside a square,
    triplet merging outside, the blocks gated by ``every``, a parameter): from one state
    after ``--refined-warm`` of simulated time, the cost per step with the blocks idle
