@@ -10,6 +10,7 @@ import os
 import tempfile
 
 import jax
+import pytest
 
 import operators  # noqa: F401  (installs the standard SFL vocabulary for sfl.evaluate)
 
@@ -22,3 +23,21 @@ jax.config.update("jax_enable_x64", True)
 # do not make every later compilation of the session write a cache entry.
 os.environ.setdefault("NAUTICLE_JAX_CACHE", tempfile.mkdtemp(prefix="nauticle-jax-cache-"))
 jax.jit(lambda x: x + 1)(1.0)
+
+
+@pytest.fixture
+def host_path_calls(monkeypatch):
+    """Count the SFL evaluator's host-path calls (``sfl.evaluator._on_host``): the list gets
+    one bool per call, True where the NumPy twin gave the value."""
+    from sfl import evaluator
+
+    on_host = evaluator._on_host
+    taken: list[bool] = []
+
+    def counted(host, datas):
+        out = on_host(host, datas)
+        taken.append(out is not None)
+        return out
+
+    monkeypatch.setattr(evaluator, "_on_host", counted)
+    return taken

@@ -42,17 +42,8 @@ def numbers(obj, path: str = "", out: dict | None = None) -> dict[str, np.ndarra
 
 
 @pytest.mark.parametrize("path", CASES, ids=[p.stem for p in CASES])
-def test_plan_is_the_same_with_and_without_the_host_path(path, monkeypatch):
+def test_plan_is_the_same_with_and_without_the_host_path(path, monkeypatch, host_path_calls):
     case = load_case(path)
-    on_host = evaluator._on_host
-    taken = []
-
-    def counted(host, datas):
-        out = on_host(host, datas)
-        taken.append(out is not None)
-        return out
-
-    monkeypatch.setattr(evaluator, "_on_host", counted)
     fast = numbers(make_plan(case, operators.REGISTRY))
     monkeypatch.setattr(evaluator, "_on_host", lambda host, datas: None)
     slow = numbers(make_plan(case, operators.REGISTRY))
@@ -63,4 +54,4 @@ def test_plan_is_the_same_with_and_without_the_host_path(path, monkeypatch):
     assert not differ, differ[:5]
     assert len(fast) > 100
     if path.stem == "taylor_green":
-        assert sum(taken) >= 30  # the host path is taken where the scene's constants are
+        assert sum(host_path_calls) >= 30  # the host path is taken for the scene's constants

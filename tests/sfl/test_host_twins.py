@@ -87,25 +87,14 @@ def test_products_of_tensors_are_left_to_xla():
     assert np.array_equal(mul(np.asarray(2.0), m), 2 * m)
 
 
-def test_constants_of_an_expression_are_the_same_either_way(monkeypatch):
+def test_constants_of_an_expression_are_the_same_either_way(monkeypatch, host_path_calls):
     """A whole expression of known values, with and without the host path."""
     text = "(floor(L/2/(dx*3.1)) * sqrt(2)/3 - abs(-dx)^2 / 7) * (1|2):(3|4) % (5|7)"
     symbols = {"L": 1.0, "dx": 1.0 / 50}
-    on_host = evaluator._on_host
-    taken = []
-
-    def counted(host, datas):
-        out = on_host(host, datas)
-        taken.append(out is not None)
-        return out
-
+    fast = {dtype: np.asarray(sfl.evaluate(text, dtype=dtype, **symbols)) for dtype in DTYPES}
+    assert sum(host_path_calls) >= 20  # every operation but the power, in both dtypes
+    monkeypatch.setattr(evaluator, "_on_host", lambda host, datas: None)
     for dtype in DTYPES:
-        monkeypatch.setattr(evaluator, "_on_host", counted)
-        fast = np.asarray(sfl.evaluate(text, dtype=dtype, **symbols))
-        assert sum(taken) >= 10  # every operation but the power
-        taken.clear()
-        monkeypatch.setattr(evaluator, "_on_host", lambda host, datas: None)
         slow = np.asarray(sfl.evaluate(text, dtype=dtype, **symbols))
-        monkeypatch.undo()
-        assert fast.dtype == slow.dtype == dtype
-        assert fast.tobytes() == slow.tobytes()
+        assert fast[dtype].dtype == slow.dtype == dtype
+        assert fast[dtype].tobytes() == slow.tobytes()
