@@ -196,6 +196,7 @@ def _cell_neighbours(
     mask_function: Callable | None,
     cell_capacity: int,
     max_occupancy: int,
+    rows=None,
 ) -> tuple[jax.Array, jax.Array]:
     """:func:`dense_neighbours` on jax-md's cell list, with a cheaper candidate compaction.
 
@@ -209,7 +210,8 @@ def _cell_neighbours(
     dropped). Same lists in the same order, 1.10-1.14 times as fast on the CPU
     (docs/benchmarks/neighbour_rebuild.json: the Taylor-Green rebuild at 10,000 particles
     33 -> 29 ms). Most of a rebuild is the candidate distances and the running count
-    (``cumsum``), which both versions do.
+    (``cumsum``), which both versions do. ``rows`` (see :func:`neighbours_of`): only those
+    rows.
     """
     m, dim = points.shape
     cl_fn = _partition.cell_list(np.asarray(box, np.float32), cutoff, capacity_multiplier)
@@ -218,30 +220,75 @@ def _cell_neighbours(
     ids = cl.id_buffer.reshape(-1, cell_capacity)  # flat cell -> member indices (sentinel M)
     shifts = _partition._neighboring_cells_arr(dim)
     per_side = jnp.asarray(buf_shape[::-1], jnp.int32)
-    cells = jnp.mod(cl.particle_cell_id[:, None, :] + shifts[None], per_side)
+    own = cl.particle_cell_id if rows is None else cl.particle_cell_id[jnp.minimum(rows, m - 1)]
+    cells = jnp.mod(own[:, None, :] + shifts[None], per_side)
     mult = np.cumprod((1,) + tuple(buf_shape[::-1][:-1])).astype(np.int32)
-    flat = jnp.sum(cells * jnp.asarray(mult), axis=2)  # (M, 3^D)
-    cand = ids[flat].reshape(m, -1)  # (M, C)
-    idx, overflow = _compact(points, cand, displacement, cutoff, mask_function, max_occupancy)
+    flat = jnp.sum(cells * jnp.asarray(mult), axis=2)  # (rows, 3^D)
+    cand = ids[flat].reshape(own.shape[0], -1)  # (rows, C)
+    idx, overflow = _compact(
+        points, cand, displacement, cutoff, mask_function, max_occupancy, rows=rows
+    )
     return idx, overflow | cl.did_buffer_overflow
 
 
-def _compact(points, cand, displacement, cutoff, mask_function, k):
-    """Keep the candidates ``cand`` ``(M, C)`` (indices into ``points``, sentinel ``M``) that
+def neighbours_of(
+    points,
+    rows,
+    *,
+    displacement: Callable,
+    box,
+    cutoff: float,
+    capacity_multiplier: float,
+    mask_function: Callable | None,
+    cell_capacity: int,
+    max_occupancy: int,
+) -> tuple[jax.Array, jax.Array]:
+    """The rows ``rows`` of :func:`dense_neighbours` (cell list only), jittable.
+
+    Bins every point as :func:`dense_neighbours` does, but takes candidates and distances only
+    for the points ``rows`` ``(R,)`` int32 (an entry ``>= M`` is a padding row: its
+    candidates are those of point ``M - 1``, to be emptied by ``mask_function``), which
+    receives the ``(R, C)`` candidates of these rows.
+
+    Returns:
+        ``(idx, overflow)``: ``idx`` ``(R, K)`` (sentinel ``M``, valid entries first, in the
+        order :func:`dense_neighbours` gives them), ``overflow`` as there.
+    """
+    return _cell_neighbours(
+        points,
+        displacement=displacement,
+        box=box,
+        cutoff=cutoff,
+        capacity_multiplier=capacity_multiplier,
+        mask_function=mask_function,
+        cell_capacity=cell_capacity,
+        max_occupancy=max_occupancy,
+        rows=jnp.asarray(rows, jnp.int32),
+    )
+
+
+def _compact(points, cand, displacement, cutoff, mask_function, k, rows=None):
+    """Keep the candidates ``cand`` ``(R, C)`` (indices into ``points``, sentinel ``M``) that
     are closer than ``cutoff``, not the point itself and allowed by ``mask_function``, and
-    compact each row's kept entries, in candidate order, into ``(M, k)`` (sentinel ``M``);
-    also whether some row kept more than ``k``."""
+    compact each row's kept entries, in candidate order, into ``(R, k)`` (sentinel ``M``);
+    also whether some row kept more than ``k``. Row ``a`` is point ``a`` (``R = M``) or, with
+    ``rows``, point ``rows[a]`` (padding rows ``>= M`` measure from point ``M - 1``)."""
     m = points.shape[0]
     extended = jnp.concatenate([points, points[:1]])  # the sentinel row is never kept
-    dr = jax.vmap(jax.vmap(displacement, (None, 0)))(points, extended[cand])
+    if rows is None:
+        origin, own = points, jnp.arange(m, dtype=jnp.int32)[:, None]
+    else:
+        origin, own = points[jnp.minimum(rows, m - 1)], rows[:, None]
+    n_rows = cand.shape[0]
+    dr = jax.vmap(jax.vmap(displacement, (None, 0)))(origin, extended[cand])
     d2 = jnp.sum(dr * dr, axis=-1)
-    rows = jnp.arange(m, dtype=jnp.int32)[:, None]
-    cand = jnp.where((d2 < cutoff * cutoff) & (cand != rows), cand, m)
+    cand = jnp.where((d2 < cutoff * cutoff) & (cand != own), cand, m)
     if mask_function is not None:
         cand = mask_function(cand)  # sentinel M where rejected
     keep = cand < m
     rank = jnp.cumsum(keep, axis=1, dtype=jnp.int32)  # 1-based column of each kept entry
-    target = jnp.where(keep & (rank <= k), rows * k + rank - 1, m * k)
-    idx = jnp.full((m * k,), m, jnp.int32)
-    idx = idx.at[target.reshape(-1)].set(cand.reshape(-1), mode="drop").reshape(m, k)
+    local = jnp.arange(n_rows, dtype=jnp.int32)[:, None]
+    target = jnp.where(keep & (rank <= k), local * k + rank - 1, n_rows * k)
+    idx = jnp.full((n_rows * k,), m, jnp.int32)
+    idx = idx.at[target.reshape(-1)].set(cand.reshape(-1), mode="drop").reshape(n_rows, k)
     return idx, jnp.max(rank[:, -1], initial=0) > k

@@ -225,8 +225,8 @@ class FrameRunner:
 
         The neighbour list is the state's: :func:`~nauticle_jax.neighbours.update` keeps it
         valid step by step (a rebuild at every frame start cost a rebuild per frame; a
-        resumed run rebuilds its list from the checkpoint's reference positions instead, so
-        that it continues bit for bit).
+        resumed run rebuilds its list from the checkpoint's reference positions and takes
+        the checkpoint's columns, so that it continues bit for bit).
         """
         prog = self.program
         frozen = prog.frozen(params)

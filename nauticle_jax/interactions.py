@@ -9,6 +9,7 @@ list itself is rebuilt only when a particle moved more than ``skin/2``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -57,6 +58,7 @@ class PairContext:
     alive: jax.Array | None
     dim: int
     moved: bool = False
+    placed: jax.Array | None = None  # (N,) bool: placed by population blocks since the list
     _geometry: tuple | None = None
     _kernels: dict = field(default_factory=dict)  # key -> (names it depends on, KernelTerms)
     _source: Callable[[], nb.NeighbourList] | None = None
@@ -79,10 +81,18 @@ class PairContext:
         return self.r
 
     def _refresh_list(self) -> None:
-        """Bring the list up to date after ``r`` was assigned (rebuilt only if needed)."""
+        """Bring the list up to date after ``r`` was assigned (rebuilt only if needed; after
+        population blocks their particles are re-inserted, :func:`~nauticle_jax.neighbours.
+        update_placed`)."""
         if self.moved:
-            self.nl = nb.update(self.owner.spec, self.nl, self.r, self.alive)
+            spec, nl = self.owner.spec, self.nl
+            if self.placed is not None and self.alive is not None:
+                room = nb.placement_room(nl.n_particles)
+                self.nl = nb.update_placed(spec, nl, self.r, self.alive, self.placed, room)
+            else:
+                self.nl = nb.update(spec, nl, self.r, self.alive)
             self.moved = False
+            self.placed = None
             self._geometry = None
 
     def geometry(self):
@@ -106,22 +116,27 @@ class PairContext:
         real = valid & (idx < self.nl.n_particles) & (dist < self.owner.radius)
         return jnp.where(real, idx, -1), dist, real
 
-    def neighbours_before_arrivals(self):
+    def neighbours_before_arrivals(self, rows=None):
         """:meth:`real_neighbours` and ``r_ji`` on the list as it was before the particles that
         came since its build (:func:`~nauticle_jax.neighbours.update_for_moves`: rebuilt
-        only if particles moved): ``(slots, dist, real, r_ji)``. The pairs of particles alive
-        at the build and now are all there; particles placed since (this step's daughters)
-        have none and are no one's neighbour, those removed since are masked. Nothing is
-        cached: the step's equations still get a list with every particle."""
+        only if particles moved): ``(slots, dist, real, r_ji)``, ``(N, K)`` or, for the
+        particle slots ``rows`` ``(R,)`` only (entries ``>= N``: empty rows), ``(R, K)``.
+        The pairs of particles alive at the build and now are all there; particles placed
+        since (this step's daughters) have none and are no one's neighbour, those removed
+        since are masked. Nothing is cached: the step's equations still get a list with
+        every particle."""
         spec, nl = self.owner.spec, self.nl
         if self.moved:
             nl = nb.update_for_moves(spec, nl, self.r, self.alive)
-        r_ji, dist, mask = nb.pair_geometry(spec, nl, self.r)
+        r_ji, dist, mask = nb.pair_geometry(spec, nl, self.r, rows)
         n = nl.n_particles
-        real = mask & (dist > SELF_DISTANCE) & (nl.idx < n) & (dist < self.owner.radius)
+        idx = nl.idx
+        if rows is not None:
+            idx = jnp.take(idx, rows, axis=0, mode="fill", fill_value=nl.sentinel)
+        real = mask & (dist > SELF_DISTANCE) & (idx < n) & (dist < self.owner.radius)
         if self.alive is not None:  # particles removed since the build
-            real = real & jnp.take(self.alive, nl.idx, mode="fill", fill_value=False)
-        return jnp.where(real, nl.idx, -1), dist, real, r_ji
+            real = real & jnp.take(self.alive, idx, mode="fill", fill_value=False)
+        return jnp.where(real, idx, -1), dist, real, r_ji
 
     def is_asymmetric(self, name: str) -> bool:
         return name in self.owner.asymmetric
@@ -176,18 +191,33 @@ class PairContext:
 
     def snapshot(self):
         """What this context caches, to restore after tracing a loop body (iterate blocks)."""
-        return self.nl, self.r, self.alive, self.moved, self._geometry, dict(self._kernels)
+        return (
+            self.nl,
+            self.r,
+            self.alive,
+            self.moved,
+            self.placed,
+            self._geometry,
+            dict(self._kernels),
+        )
 
     def restore(self, snap) -> None:
         """Go back to a :meth:`snapshot` (values traced inside a loop body must not leak)."""
-        self.nl, self.r, self.alive, self.moved, self._geometry, kernels = snap
+        self.nl, self.r, self.alive, self.moved, self.placed, self._geometry, kernels = snap
         self._kernels = dict(kernels)
 
     # --- engine hooks -------------------------------------------------------------------------
-    def assigned(self, name: str, fields, alive) -> None:
-        """An equation assigned ``name``: drop what depended on it."""
+    def assigned(self, name: str, fields, alive, placing: bool = False) -> None:
+        """An equation assigned ``name``: drop what depended on it. ``placing``: a population
+        block set ``r`` and ``alive``; the particles whose position or life changed are
+        re-inserted into the list instead of rebuilding it (:meth:`_refresh_list`)."""
         if name == "r":
-            self.r = _as_2d(fields["r"], self.dim)
+            r = _as_2d(fields["r"], self.dim)
+            if placing and alive is not None:
+                now = jnp.any(r != self.r, axis=1)
+                now = now | (alive != (True if self.alive is None else self.alive))
+                self.placed = now if self.placed is None else self.placed | now
+            self.r = r
             self.alive = alive
             self.moved = True
             self._geometry = None
@@ -323,9 +353,10 @@ class Interactions:
         """Allocate a neighbour list for ``state`` (host side; sizes from the data or given).
 
         ``saved`` (:meth:`to_payload` of a checkpoint): the list is rebuilt at its reference
-        positions, alive mask and sizes, i.e. the very list the checkpointed run had (steps
-        rebuild it from there when particles have moved more than skin/2); a payload that does
-        not fit this scene is ignored.
+        positions, alive mask and sizes, with the saved columns (a list patched after
+        population blocks holds the pairs of that rebuild in another order), i.e. the very
+        list the checkpointed run had (steps rebuild it from there when particles have moved
+        more than skin/2); a payload that does not fit this scene is ignored.
         """
         r = _as_2d(jnp.asarray(fields["r"]), self.dim)
         if saved is not None and np.shape(saved.get("reference", ())) == tuple(r.shape):
@@ -339,6 +370,8 @@ class Interactions:
                 None if cells < 0 else cells,
             )
             if not bool(nl.did_overflow):
+                if np.shape(saved.get("idx", ())) == tuple(nl.idx.shape):
+                    nl = dataclasses.replace(nl, idx=jnp.asarray(saved["idx"], jnp.int32))
                 return pairmemory.fit(state.replace(neighbours=nl))
         if sizes is not None:
             nl = nb.allocate_sized(self.spec, r, state.alive, *sizes)
@@ -393,11 +426,13 @@ class Interactions:
 
     def to_payload(self, state: State) -> dict[str, np.ndarray]:
         """What a checkpoint keeps of the state's list (host arrays): the reference positions
-        and alive mask of its last build and its sizes (K, G, cell capacity or -1)."""
+        and alive mask of its last build, its columns and its sizes (K, G, cell capacity or
+        -1)."""
         nl = state.neighbours
         k, g, cells = self.sizes(state)
         return {
             "reference": np.asarray(nl.reference),
+            "idx": np.asarray(nl.idx),
             "alive": np.asarray(nl.alive),
             "sizes": np.asarray([k, g, -1 if cells is None else cells], np.int64),
         }
@@ -478,8 +513,10 @@ class Interactions:
             pc.kernel_terms(kernel, h_val, need.radius, need.requirement.inclusive)
         return pc.presets()
 
-    def after_assign(self, pc: PairContext, name: str, fields, alive) -> PairContext:
-        pc.assigned(name, fields, alive)
+    def after_assign(
+        self, pc: PairContext, name: str, fields, alive, placing: bool = False
+    ) -> PairContext:
+        pc.assigned(name, fields, alive, placing)
         return pc
 
     def finish(self, pc: PairContext) -> nb.NeighbourList:

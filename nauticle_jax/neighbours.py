@@ -16,6 +16,9 @@ Life cycle: :func:`allocate` (host, not jittable) sizes the buffers from the dat
 than ``skin/2`` since the last build or the alive mask changed, and sets the sticky
 ``did_overflow`` flag when the fixed capacities were too small. The host checks
 ``did_overflow`` once per frame and calls :func:`allocate` again with the current positions.
+After population blocks (splitter, merger, sink, emitter) :func:`update_placed` patches the
+list instead: the particles they placed, added or removed are taken out of every row and put
+back where they are now, so that a step with a few splits or merges does not pay a rebuild.
 
 Consumers (SPH operators) use :func:`pair_geometry` for ``r_ji = x_j - x_i``, distances and the
 pair mask, and :func:`gather` for neighbour values with the mirror transforms applied.
@@ -75,6 +78,8 @@ __all__ = [
     "allocate",
     "update",
     "update_for_moves",
+    "update_placed",
+    "placement_room",
     "extended_positions",
     "pair_geometry",
     "gather",
@@ -159,9 +164,11 @@ class NeighbourList:
 
     Attributes:
         idx: ``(N, K)`` int32 indices into the extended set (``0..N-1`` real particles,
-            ``N..N+G-1`` ghost slots); the sentinel ``N+G`` means "no neighbour". Valid entries of
-            a row come first (jax-md's compaction). Rows of dead particles are all sentinel.
-            Entries are candidates within ``radius + skin`` at the last build.
+            ``N..N+G-1`` ghost slots); the sentinel ``N+G`` means "no neighbour". After a
+            build the valid entries of a row come first (jax-md's compaction); a list patched
+            by :func:`update_placed` may have sentinel holes before valid entries. Rows of
+            dead particles are all sentinel. Entries are the candidates within
+            ``radius + skin`` of the reference positions.
         ghost_src: ``(G,)`` int32, the real particle mirrored by each ghost slot; unused slots
             hold the sentinel ``N+G``.
         ghost_sign: ``(G, d)`` ±1 per axis (positions' dtype): -1 on mirrored axes. Unused
@@ -169,8 +176,9 @@ class NeighbourList:
         ghost_offset: ``(G, d)`` (positions' dtype, length units): ghost position is
             ``ghost_sign * x[ghost_src] + ghost_offset``, i.e. ``2*lower`` or ``2*upper`` on
             mirrored axes and 0 elsewhere. Unused slots hold 0.
-        reference: ``(N, d)`` positions at the last build (for the skin test).
-        alive: ``(N,)`` bool, the alive mask at the last build.
+        reference: ``(N, d)`` positions at the last build (for the skin test); a particle
+            re-inserted by :func:`update_placed` has its position then.
+        alive: ``(N,)`` bool, the alive mask at the last build or patch.
         ghost_count: ``()`` int32, ghost slots needed at the last build (``> G`` means overflow).
         did_overflow: ``()`` bool, sticky: some build since :func:`allocate` needed more
             neighbour columns, cell-list room or ghost slots than allocated. The list is then
@@ -638,6 +646,128 @@ def update_for_moves(spec: NeighbourSpec, nl: NeighbourList, r, alive=None) -> N
     return lax.cond(moved, lambda: _rebuild(spec, nl, r, given), lambda: nl)
 
 
+def placement_room(n: int) -> int:
+    """How many particles (of ``n`` slots) :func:`update_placed` re-inserts without a full
+    rebuild: ``max(32, ceil(n / 32))``, at most ``n``. The re-insertion's candidate search
+    costs about ``room / n`` of a rebuild's."""
+    return min(n, max(32, -(-n // 32)))
+
+
+def update_placed(
+    spec: NeighbourSpec, nl: NeighbourList, r, alive, placed, room: int
+) -> NeighbourList:
+    """:func:`update` after blocks that placed particles: re-insert them instead of a rebuild.
+
+    The *changed* particles are those born or removed since the last build and those alive
+    whose position a block set (``placed``: a daughter, a merged particle). When no other
+    particle moved more than ``skin/2``, at most ``room`` (static) particles changed and none
+    of them is (or was at the build) within ``radius + skin`` of a symmetric wall, the list
+    is patched: the changed particles are taken out of every row, the rows of those alive
+    are found on the cell list (their reference is their position now, everyone else's is
+    kept) and each is appended to the rows of its neighbours. The result holds the same
+    pairs as a rebuild at the new references (:func:`rebuild` of its ``reference`` and
+    ``alive``), in another order: rows may have holes (sentinel entries before valid ones),
+    appended entries come last. Otherwise (or when a row would exceed the ``K`` columns,
+    or on an all-pairs list) it is rebuilt as :func:`update` does.
+
+    Args:
+        spec, nl: as :func:`update`.
+        r: ``(N, d)`` positions now.
+        alive: ``(N,)`` bool (a scene whose particles come and go carries a mask).
+        placed: ``(N,)`` bool, particles a block placed since the build (may include
+            unchanged ones: they are re-inserted at no harm).
+        room: static, at most this many changed particles are re-inserted
+            (:func:`placement_room`).
+
+    Returns:
+        The (patched or rebuilt) :class:`NeighbourList`, same shapes and static fields.
+    """
+    r = lax.stop_gradient(jnp.asarray(r, nl.reference.dtype))
+    n = nl.idx.shape[0]
+    given = alive
+    alive = _alive_mask(alive, n)
+    placed = jnp.asarray(placed, bool)
+    lay = _layout(spec)
+    if not lay.use_cells or room <= 0:
+        return update(spec, nl, r, given)
+    changed = (alive != nl.alive) | (placed & alive)
+    moved = _moved(spec, nl, r, alive & nl.alive & ~changed)
+    n_changed = jnp.sum(changed, dtype=jnp.int32)
+    full = moved | (n_changed > room)
+    if lay.patterns:  # a changed particle with a mirror image: its ghosts would change
+        near_now = jnp.any(_near_wall_masks(spec, r, changed & alive))
+        near_then = jnp.any(_near_wall_masks(spec, nl.reference, changed & nl.alive))
+        full = full | near_now | near_then
+
+    def patched():
+        new, fits = _reinsert(spec, nl, r, alive, changed, room)
+        return lax.cond(fits, lambda: new, lambda: _rebuild(spec, nl, r, given))
+
+    def partial():
+        return lax.cond(n_changed > 0, patched, lambda: nl)
+
+    return lax.cond(full, lambda: _rebuild(spec, nl, r, given), partial)
+
+
+def _reinsert(spec: NeighbourSpec, nl: NeighbourList, r, alive, changed, room: int):
+    """The patch of :func:`update_placed`: ``(list, fits)``, ``fits`` False when a row or the
+    cell list had too little room (then the list must be rebuilt)."""
+    lay = _layout(spec)
+    n, k = nl.idx.shape
+    g = nl.ghost_src.shape[0]
+    sentinel = n + g
+    assert nl.cell_capacity is not None  # update_placed patches cell lists only
+    reference = jnp.where(changed[:, None], r, nl.reference)
+    sel = jnp.nonzero(changed, size=room, fill_value=n)[0].astype(jnp.int32)  # (room,)
+    # take the changed particles out of every row
+    gone = jnp.concatenate([changed, jnp.zeros((g + 1,), bool)])
+    idx = jnp.where(gone[nl.idx], sentinel, nl.idx)
+    # their new rows (the alive ones), on the new references and the kept ghosts
+    points, parked, _ = _jaxmd_points(
+        spec, reference, alive, nl.ghost_src, nl.ghost_sign, nl.ghost_offset
+    )
+    row_alive = jnp.take(alive, sel, mode="fill", fill_value=False)  # (room,)
+    bad_col = jnp.concatenate([parked, jnp.ones((1,), bool)])
+
+    def mask(cand):
+        bad = bad_col[cand] | ~row_alive[:, None]
+        return jnp.where(bad, sentinel, cand).astype(jnp.int32)
+
+    rows, overflow = _jaxmd.neighbours_of(
+        points,
+        sel,
+        displacement=_frame_displacement(lay),
+        box=lay.box,
+        cutoff=lay.cutoff,
+        capacity_multiplier=spec.capacity_multiplier,
+        mask_function=mask,
+        cell_capacity=nl.cell_capacity,
+        max_occupancy=k,
+    )
+    # append each to the rows of its unchanged real neighbours, one changed particle at a time
+    # (a few dozen per step: cheaper than ranking room * K entries by row)
+    column = jnp.arange(1, k + 1, dtype=jnp.int32)
+    end = jnp.max(jnp.where(idx < sentinel, column, 0), axis=1, initial=0)  # (N,) first free column
+    joins = (rows < n) & ~jnp.take(changed, rows, mode="fill", fill_value=True)
+
+    def append(a, carry):
+        idx, end, fits = carry
+        js = jnp.where(joins[a], rows[a], n)  # n: dropped
+        cols = jnp.take(end, js, mode="fill", fill_value=k)
+        fits = fits & jnp.all((js >= n) | (cols < k))
+        idx = idx.at[js, cols].set(sel[a], mode="drop")
+        end = end.at[js].add(1, mode="drop")
+        return idx, end, fits
+
+    n_changed = jnp.sum(changed, dtype=jnp.int32)
+    idx, _, fits = lax.fori_loop(0, n_changed, append, (idx, end, ~overflow))
+    idx = idx.at[sel].set(rows, mode="drop")
+    return (
+        dataclasses.replace(nl, idx=idx, reference=reference, alive=alive),
+        fits,
+    )
+
+
 def _moved(spec: NeighbourSpec, nl: NeighbourList, r, alive) -> jax.Array:
     """Whether a particle of ``alive`` moved more than ``skin/2`` since the list's build."""
     if r.shape != nl.reference.shape:
@@ -667,13 +797,15 @@ def extended_positions(spec: NeighbourSpec, nl: NeighbourList, r) -> jax.Array:
     return jnp.concatenate([r, ghosts, _filler(spec, r.dtype)[None, :]])
 
 
-def pair_geometry(spec: NeighbourSpec, nl: NeighbourList, r):
+def pair_geometry(spec: NeighbourSpec, nl: NeighbourList, r, rows=None):
     """Pair vectors, distances and the candidate mask for every neighbour slot.
 
     Args:
         spec: static configuration.
         nl: the neighbour list.
         r: ``(N, d)`` current positions (length units).
+        rows: optional ``(R,)`` int32 particle slots: the geometry of these rows only
+            (``(R, K, ...)`` instead of ``(N, K, ...)``; an entry ``>= N`` is an empty row).
 
     Returns:
         ``(r_ji, dist, mask)``:
@@ -698,8 +830,12 @@ def pair_geometry(spec: NeighbourSpec, nl: NeighbourList, r):
     r = jnp.asarray(r)
     n = r.shape[0]
     x_ext = extended_positions(spec, nl, r)
-    r_ji = spec.domain.displacement(x_ext[nl.idx], r[:, None, :])
-    mask = nl.idx < n + nl.ghost_src.shape[0]
+    idx, origin = nl.idx, r
+    if rows is not None:
+        idx = jnp.take(idx, rows, axis=0, mode="fill", fill_value=nl.sentinel)
+        origin = jnp.take(r, rows, axis=0, mode="fill", fill_value=0)
+    r_ji = spec.domain.displacement(x_ext[idx], origin[:, None, :])
+    mask = idx < n + nl.ghost_src.shape[0]
     d2 = jnp.sum(r_ji * r_ji, axis=-1)
     positive = d2 > 0
     dist = jnp.where(positive, jnp.sqrt(jnp.where(positive, d2, 1.0)), 0.0)

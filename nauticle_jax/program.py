@@ -521,10 +521,10 @@ class Program:
         """Population blocks changed the alive mask: update the context and the neighbours."""
         ctx._alive = alive
         ctx.builtins = self._builtins(ctx.state.replace(alive=alive), ctx.write_case)
-        if ctx.interactions is not None:  # positions of new particles; the list is rebuilt
+        if ctx.interactions is not None:  # positions of new particles: they join the list
             assert self.interactions is not None  # ctx.interactions comes from self.interactions
             ctx.interactions = self.interactions.after_assign(
-                ctx.interactions, "r", ctx.fields, alive
+                ctx.interactions, "r", ctx.fields, alive, placing=True
             )
 
     def value_of(self, ctx, name: str, target: str, expr, where: str):

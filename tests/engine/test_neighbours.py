@@ -31,8 +31,11 @@ from nauticle_jax.neighbours import (
     gather,
     mirror_patterns,
     pair_geometry,
+    placement_room,
+    rebuild,
     update,
     update_for_moves,
+    update_placed,
 )
 
 pair_geometry_jit = jax.jit(pair_geometry, static_argnums=0)
@@ -749,3 +752,112 @@ def test_update_for_moves_keeps_the_list_for_arrivals_and_departures_only():
     expected = update_jit(spec, nl, jnp.asarray(moved), jnp.asarray(later))
     np.testing.assert_array_equal(np.asarray(again.idx), np.asarray(expected.idx))
     assert_matches_oracle(spec, again, moved, later)
+
+
+# ---------------------------------------------------------------------------- update_placed
+update_placed_jit = jax.jit(update_placed, static_argnums=(0, 5))
+rebuild_jit = jax.jit(rebuild, static_argnums=0)
+
+
+def placement_scene(name, seed=1):
+    """A list, then: everyone moved less than skin/2, some particles removed, some born in
+    dead slots and some alive ones placed elsewhere (all the changed ones away from the
+    symmetric walls). Returns ``(spec, nl, r_now, alive_now, placed, changed)``."""
+    spec = make_spec(name)
+    rng = np.random.default_rng(seed)
+    r = scene(name)
+    n, d = r.shape
+    lower, upper = np.asarray(spec.domain.lower), np.asarray(spec.domain.upper)
+    interior = np.ones(n, bool)  # farther than reach from every symmetric wall
+    for a, kind in enumerate(spec.domain.boundary):
+        if kind == "symmetric":
+            interior &= (r[:, a] - lower[a] > spec.reach) & (upper[a] - r[:, a] > spec.reach)
+    alive = np.ones(n, bool)
+    dead = rng.choice(np.flatnonzero(interior), 12, replace=False)
+    alive[dead] = False
+    nl = allocate(spec, jnp.asarray(r), jnp.asarray(alive))
+    step = rng.normal(size=r.shape)
+    r_now = r + 0.2 * spec.skin * step / np.linalg.norm(step, axis=1, keepdims=True)
+    r_now = np.array(spec.domain.wrap(jnp.asarray(r_now))[0])
+    alive_now = alive.copy()
+    others = np.setdiff1d(np.flatnonzero(interior), dead)
+    gone, jumped = others[:5], others[5:11]
+    born = dead[:8]
+    alive_now[gone] = False
+    alive_now[born] = True
+    lo_in = np.where(
+        [k == "symmetric" for k in spec.domain.boundary], lower + 1.5 * spec.reach, lower
+    )
+    hi_in = np.where(
+        [k == "symmetric" for k in spec.domain.boundary], upper - 1.5 * spec.reach, upper
+    )
+    for i in np.concatenate([born, jumped]):
+        r_now[i] = rng.uniform(lo_in, hi_in)
+    placed = np.zeros(n, bool)
+    placed[born] = placed[jumped] = True
+    changed = (alive_now != alive) | (placed & alive_now)
+    return spec, nl, r_now, alive_now, placed, changed
+
+
+@pytest.mark.parametrize("name", ["2d-periodic|symmetric", "3d-symmetric|cutoff|periodic"])
+def test_update_placed_patches_the_list_with_the_pairs_of_a_rebuild(name):
+    """Born, removed and placed particles are re-inserted: the list holds exactly the pairs
+    of a rebuild at the new references (the placed particles' positions now, everyone
+    else's kept), matches the oracle for the positions now, and keeps the unchanged entries
+    where they were (no rebuild happened: rows have holes, appended entries come last)."""
+    spec, nl, r_now, alive_now, placed, changed = placement_scene(name)
+    room = placement_room(nl.n_particles)
+    assert changed.sum() <= room
+    new = update_placed_jit(
+        spec, nl, jnp.asarray(r_now), jnp.asarray(alive_now), jnp.asarray(placed), room
+    )
+    assert not bool(new.did_overflow)
+    expected_ref = np.where(changed[:, None], r_now, np.asarray(nl.reference))
+    np.testing.assert_array_equal(np.asarray(new.reference), expected_ref)
+    np.testing.assert_array_equal(np.asarray(new.alive), alive_now)
+    full = rebuild_jit(spec, nl, jnp.asarray(expected_ref), jnp.asarray(alive_now))
+    np.testing.assert_array_equal(np.asarray(full.ghost_src), np.asarray(new.ghost_src))
+
+    def pairs(lst):
+        idx = np.asarray(lst.idx)
+        rows, cols = np.nonzero(idx < lst.sentinel)
+        return set(zip(rows.tolist(), idx[rows, cols].tolist()))
+
+    assert pairs(new) == pairs(full)
+    assert_matches_oracle(spec, new, r_now, alive_now)
+    old, got = np.asarray(nl.idx), np.asarray(new.idx)
+    same = ~changed
+    keep = (old < nl.sentinel) & same[:, None]
+    keep &= ~np.concatenate([changed, np.zeros(nl.ghost_capacity + 1, bool)])[
+        np.minimum(old, nl.sentinel)
+    ]
+    np.testing.assert_array_equal(got[keep], old[keep])  # unchanged entries stay put
+    holes = (got[:, :-1] == new.sentinel) & (got[:, 1:] < new.sentinel)
+    assert holes.any()  # a removed neighbour leaves a hole: patched, not rebuilt
+
+
+def test_update_placed_rebuilds_for_moves_walls_and_crowds():
+    """It falls back to :func:`update`'s rebuild when an unchanged particle moved more than
+    skin/2, when a changed particle is near a symmetric wall and when more than ``room``
+    particles changed."""
+    spec, nl, r_now, alive_now, placed, changed = placement_scene("2d-periodic|symmetric")
+    room = placement_room(nl.n_particles)
+
+    def check(r, alive, placed, room=room):
+        got = update_placed_jit(
+            spec, nl, jnp.asarray(r), jnp.asarray(alive), jnp.asarray(placed), room
+        )
+        want = update_jit(spec, nl, jnp.asarray(r), jnp.asarray(alive))
+        np.testing.assert_array_equal(np.asarray(got.idx), np.asarray(want.idx))
+        np.testing.assert_array_equal(np.asarray(got.reference), np.asarray(r))
+
+    moved = r_now.copy()
+    still = np.flatnonzero(~changed & alive_now)[0]
+    moved[still, 0] += 0.8 * spec.skin  # beyond skin/2 (it had moved 0.2 skin before)
+    moved = np.array(spec.domain.wrap(jnp.asarray(moved))[0])
+    check(moved, alive_now, placed)
+    at_wall = r_now.copy()
+    i = np.flatnonzero(placed & alive_now)[0]
+    at_wall[i, 1] = spec.domain.lower[1] + 0.5 * spec.radius  # the symmetric axis
+    check(at_wall, alive_now, placed)
+    check(r_now, alive_now, placed, room=int(changed.sum()) - 1)
