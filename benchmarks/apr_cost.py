@@ -44,6 +44,7 @@ Prints a table and saves benchmarks/results/apr_cost.json (or ``--out``).
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 from pathlib import Path
 
@@ -180,7 +181,9 @@ def refined_cost(path: Path, warm: float, frame: float, repeats: int) -> dict:
     own = float(scene.params["every"])
     alive = int(jnp.sum(state.alive)) if state.alive is not None else scene.plan.n
     rows = {}
-    for label, every in (("idle", 1e9), (f"every {own:g} steps", own), ("every step", 1.0)):
+    variants = {"idle": 1e9, f"every {own:g} steps": own, "every step": 1.0}
+    frames, firsts = {}, {}
+    for label, every in variants.items():
         params = {**scene.params, "every": jnp.asarray(every, scene.params["every"].dtype)}
 
         def one(params=params):
@@ -188,8 +191,16 @@ def refined_cost(path: Path, warm: float, frame: float, repeats: int) -> dict:
             jax.block_until_ready(out.state)
             return out
 
-        first = one()  # compiles once, for the first variant
-        med, times = median_time(one, repeats)
+        frames[label] = one
+        firsts[label] = one()  # compiles once, for the first variant
+    # the variants in turn, repeat after repeat: a slow spell of the machine slows all three
+    times_of: dict[str, list[float]] = {label: [] for label in variants}
+    for _ in range(repeats):
+        for label, one in frames.items():
+            times_of[label].append(median_time(one, 1)[0])
+    for label, every in variants.items():
+        first, times = firsts[label], times_of[label]
+        med = statistics.median(times)
         counters = {k: int(v) for k, v in first.state.counters.items()}
         before = {k: int(v) for k, v in state.counters.items()}
         merges = counters.get("merged", 0) - before.get("merged", 0)

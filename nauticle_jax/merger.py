@@ -10,7 +10,11 @@ Inside the jitted step, vectorised over all candidates:
    particles; :meth:`~nauticle_jax.interactions.PairContext.neighbours_before_arrivals`):
    they are neither partners nor candidates with partners until the next step, and the list
    is not rebuilt for them (it is rebuilt if particles moved). The original's merger also
-   searches the cell lists of the step's start, which do not hold the daughters.
+   searches the cell lists of the step's start, which do not hold the daughters. With at
+   most :func:`~nauticle_jax.neighbours.placement_room` candidates (a few outside a
+   refined region) only their rows are searched and merged, else every row (the same
+   merges either way; on the refined Taylor-Green scene the search on every row was most
+   of the cost of a step with merges).
 2. Triplets that share no particle are chosen in parallel
    (:func:`~nauticle_jax.merging.resolve_triplets`, the same selection as the original's
    serial pass in index order).
@@ -40,7 +44,8 @@ import numpy as np
 
 from . import merging
 from .errors import CaseError
-from .population import NEXT_ID, per_particle_scalar, settle, when
+from .neighbours import placement_room
+from .population import NEXT_ID, choose, per_particle_scalar, settle, when
 
 MERGED = "merged"
 SKIPPED = "merge_skipped"
@@ -147,6 +152,27 @@ def merge(program, ctx, block) -> None:
 
 
 def _merge(program, ctx, block, values, wants) -> None:
+    """The merges of a step with candidates: searched on the rows of the candidates alone
+    when there are at most :func:`~nauticle_jax.neighbours.placement_room` of them (a few
+    outside a refined region), else on every row; the same merges either way."""
+    n = ctx.n
+    room = placement_room(n)
+    if room >= n:
+        _merge_rows(program, ctx, block, values, wants, None)
+        return
+    rows = jnp.nonzero(wants, size=room, fill_value=n)[0].astype(jnp.int32)
+    choose(
+        program,
+        ctx,
+        jnp.sum(wants) <= room,
+        lambda: _merge_rows(program, ctx, block, values, wants, rows),
+        lambda: _merge_rows(program, ctx, block, values, wants, None),
+    )
+
+
+def _merge_rows(program, ctx, block, values, wants, rows) -> None:
+    """:func:`_merge` with the candidates in the slots ``rows`` ``(R,)`` int32 (ascending,
+    ``n`` for none) or in every slot (``None``)."""
     pc = ctx.interactions
     assert pc is not None, "a scene with a merger builds a neighbour list (plan.py)"
     n, dtype = ctx.n, ctx.dtype
@@ -166,7 +192,7 @@ def _merge(program, ctx, block, values, wants) -> None:
             hint=f"at {block.where}",
         )
     # partners from the list as it was before this step's newcomers (no rebuild for them)
-    slots, dist, real, r_ji = pc.neighbours_before_arrivals()  # (N, K)
+    slots, dist, real, r_ji = pc.neighbours_before_arrivals(rows)  # (R, K), R = N or rows
     safe = jnp.where(real, slots, 0)
     partner_ok = (
         real
@@ -175,19 +201,24 @@ def _merge(program, ctx, block, values, wants) -> None:
     )
     count = 1 if block.pairwise else 2
     col, found = _nearest(jnp.where(partner_ok, dist, jnp.inf), count)
-    partners = jnp.where(found, jnp.take_along_axis(slots, col, axis=1), -1)  # (N, count)
+    partners = jnp.where(found, jnp.take_along_axis(slots, col, axis=1), -1)  # (R, count)
+    if rows is None:
+        me = jnp.arange(n, dtype=i32)
+    else:  # candidates in slot order: the same priorities as over every slot
+        me = rows
+        wants = jnp.take(wants, rows, mode="fill", fill_value=False)
     wants = wants & jnp.all(found, axis=1)
-    me = jnp.arange(n, dtype=i32)
     if block.pairwise:  # a private third member per candidate: pairs conflict only by pairs
         chosen = merging.resolve_triplets(me, partners[:, 0], me + n, wants, num_particles=2 * n)
     else:
         chosen = merging.resolve_triplets(
             me, partners[:, 0], partners[:, 1], wants, num_particles=n
         )
-    r = fields["r"]  # (N, d): merging scenes are 2-D or 3-D (plan.py)
-    offsets = jnp.take_along_axis(r_ji, col[:, :, None], axis=1)  # (N, count, d)
+    r = jnp.take(fields["r"], me, axis=0, mode="clip")  # (R, d): 2-D or 3-D (plan.py)
+    offsets = jnp.take_along_axis(r_ji, col[:, :, None], axis=1)  # (R, count, d)
     x = jnp.concatenate([r[:, None, :], r[:, None, :] + offsets], axis=1)
-    members = jnp.concatenate([me[:, None], jnp.maximum(partners, 0)], axis=1)
+    # padding rows (me = n, never accepted) read the last slot
+    members = jnp.concatenate([jnp.minimum(me, n - 1)[:, None], jnp.maximum(partners, 0)], 1)
     v = velocity[members]
     m = fields[block.mass_field][members]
     h = fields[block.radius_field][members]
@@ -201,7 +232,7 @@ def _merge(program, ctx, block, values, wants) -> None:
     done = chosen.accepted & out.ok
     skipped = chosen.accepted & ~out.ok
     # destinations: the candidate's slot, then (triplets) its first partner's
-    template = me if block.pairwise else members[:, 1]
+    template = members[:, 0] if block.pairwise else members[:, 1]
     dest = [jnp.where(done, me, n)] + ([] if block.pairwise else [jnp.where(done, template, n)])
     freed = jnp.where(done, members[:, -1], n)
 
@@ -213,7 +244,7 @@ def _merge(program, ctx, block, values, wants) -> None:
 
     for name, value in list(fields.items()):
         if name == "periodic_jump":  # the new positions are unwrapped about the candidate
-            fields[name] = write(value, [value[me]] * len(dest))
+            fields[name] = write(value, [value[members[:, 0]]] * len(dest))
         elif name != "id":
             fields[name] = write(value, [value[template]] * len(dest))
     for name in list(ctx.history):

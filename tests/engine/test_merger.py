@@ -34,8 +34,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from nauticle_jax import merger
 from nauticle_jax.case import case_from_text
 from nauticle_jax.errors import CaseError
+from nauticle_jax.neighbours import placement_room
 from nauticle_jax.scene import Scene
 from sfl import SFLError
 
@@ -412,6 +414,26 @@ def test_pairwise_merges_into_one_and_loses_the_pairs_spin(scenes):
     assert np.max(np.abs(lost)) > 1e-5 * scale  # 1e8 times the tolerance
 
 
+@pytest.mark.parametrize("kind", [2, 3, "pairwise"])
+def test_a_few_candidates_are_searched_on_their_rows_alone(scenes, kind, monkeypatch):
+    """At most ``placement_room(N)`` candidates: the partner search runs on their rows only,
+    with the serial rule's merges, and gives the very state of the search on every row."""
+    s = scenes[kind]
+    state = random_selection(s, s.scene.state, 7, fraction=0.1)
+    f, a = host(state.fields), np.asarray(state.alive)
+    wanting = int(np.sum((f["sel"] > 0.5) & a))
+    assert 5 <= wanting <= placement_room(a.shape[0])  # the rows-only branch
+    selection = serial_selection(f, a, s.radius, partners=1 if s.pairwise else 2)
+    assert len(selection) >= 3
+    after = s.go(state)
+    check_merge(s, state, after, selection)
+    monkeypatch.setattr(merger, "placement_room", lambda n: n)  # the search on every row
+    everywhere = jax.jit(s.scene.step)(s.scene.params, state)
+    for name, value in after.fields.items():
+        np.testing.assert_array_equal(np.asarray(value), np.asarray(everywhere.fields[name]))
+    np.testing.assert_array_equal(np.asarray(after.alive), np.asarray(everywhere.alive))
+
+
 def test_the_new_particles_copy_the_nearest_partner(scenes):
     s = scenes[2]
     state = random_selection(s, s.scene.state, 4)
@@ -700,7 +722,8 @@ def test_a_merger_after_a_splitter_does_not_see_the_steps_daughters(tmp_path, mo
 
     from nauticle_jax.interactions import PairContext
 
-    def with_daughters(pc):
+    def with_daughters(pc, rows=None):
+        assert rows is None  # a few slots: every row is searched
         return (*pc.real_neighbours(), pc.geometry()[0])
 
     monkeypatch.setattr(PairContext, "neighbours_before_arrivals", with_daughters)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import nauticle_jax as nj
+from nauticle_jax import neighbours
 from nauticle_jax.case import case_from_text
 from nauticle_jax.scene import Scene
 
@@ -120,6 +121,36 @@ def test_resumed_sph_run_continues_with_the_same_neighbour_list(tmp_path):
     nj.load("cases/taylor_green.yaml", overrides=overrides).run(part, vtk=False, resume=True)
     with h5py.File(full / "scene.h5") as a, h5py.File(part / "scene.h5") as b:
         assert a["frames/time"].shape == b["frames/time"].shape == (6,)
+        for name in a["frames/fields"]:
+            np.testing.assert_array_equal(a[f"frames/fields/{name}"], b[f"frames/fields/{name}"])
+
+
+def test_resumed_refined_run_continues_with_the_patched_neighbour_list(tmp_path):
+    """Splits in every step patch the list (neighbours.update_placed: the same pairs as a
+    rebuild, in another column order); the checkpoint keeps those columns, so a run stopped
+    after a frame and resumed equals the uninterrupted run bit for bit."""
+    overrides = {
+        "dx": "L/24",
+        "w": "0.3*L",
+        "slots": "1600",
+        "every": "1",
+        "simulated_time": "0.075",
+        "print_interval": "0.0375",  # in a spell of patches (a rebuild at 0.0338 and 0.0426)
+    }
+    full, part = tmp_path / "full", tmp_path / "part"
+    scene = "cases/taylor_green_refined.yaml"
+    nj.load(scene, overrides=overrides).run(full, vtk=False)
+    stopped = nj.load(scene, overrides=overrides)
+    stopped.run(part, vtk=False, max_frames=1)
+    with h5py.File(part / "scene.h5") as f:
+        saved = {k: f[f"checkpoint/neighbours/{k}"][...] for k in ("idx", "reference", "alive")}
+        k, g, cells = (int(x) for x in f["checkpoint/neighbours/sizes"][...])
+    spec = stopped.program.interactions.spec
+    rebuilt = neighbours.allocate_sized(spec, saved["reference"], saved["alive"], k, g, cells)
+    assert not np.array_equal(np.asarray(rebuilt.idx), saved["idx"])  # a patched list
+    nj.load(scene, overrides=overrides).run(part, vtk=False, resume=True)
+    with h5py.File(full / "scene.h5") as a, h5py.File(part / "scene.h5") as b:
+        assert a["frames/time"].shape == b["frames/time"].shape == (3,)
         for name in a["frames/fields"]:
             np.testing.assert_array_equal(a[f"frames/fields/{name}"], b[f"frames/fields/{name}"])
 
