@@ -9,30 +9,27 @@ per second.
    1 % start a triplet merge, on the fields ``hh``/``mm`` that the SPH equations do not read:
    a cost measurement, not a physical scene), once in every step (the original's schedule)
    and once in every 10th step (the schedule of cases/taylor_green_refined.yaml and
-   cases/dam_break_refined.yaml). Median frame time side by side in one process, the ratio
-   to the plain scene, and the splits and merges per second of the active runs. A step whose
-   blocks change the particles rebuilds the neighbour list once, for its equations (the
-   merger searches its partners on the list as it was before the step's splits: until
-   then a step with splits and merges rebuilt it twice), and a rebuild costs about 4.6
-   steps with idle blocks here (14.5 against 3.1 ms on an idle machine; split only 14.1,
-   merge only 14.7, both 30.0 ms per step before the change): the rebuilds are most of
-   the cost of an active step. A stress
-   test, not the figure for users: the SPH sums take the constant mass, so every daughter
-   counts as a whole particle, the flow is disturbed, and the skin test rebuilds the list
-   about three times as often as in the plain scene (13 rebuilds in a 33-step frame
-   against 3). The particles also crowd: every variant runs with a neighbour list fitted to
-   its frame, as a run refits after an overflow (K = 72-76 columns active every step, 68
-   every 10th, 45 plain), so the ratios include the wider rows. Before this was done the
-   active frames overflowed their 45 columns, and the ratios measured then (12.9 and 3.4
-   instead of 15.2 and 6.1 on the same idle machine) were of lists that missed pairs; with
-   one rebuild per active step instead of two they are 11.1 and 4.5
-   (docs/benchmarks/apr_cost.json).
+   cases/dam_break_refined.yaml). Median frame time, the variants timed in turn repeat
+   after repeat, the ratio to the plain scene, and the splits and merges per second of the
+   active runs. A step whose blocks change the particles patches the neighbour list
+   (neighbours.update_placed: the changed particles are taken out and put back, 7-10 ms
+   against a 100 ms rebuild on the refined scene of 2.) instead of rebuilding it, and with
+   few candidates the merger searches their rows alone. A stress test, not the figure for
+   users: the SPH sums take the constant mass, so every daughter counts as a whole
+   particle, the flow is disturbed, and the skin test rebuilds the list about three times
+   as often as in the plain scene (13 rebuilds in a 33-step frame against 3). The particles
+   also crowd: every variant runs with a neighbour list fitted to its frame, as a run
+   refits after an overflow (K = 72-76 columns active every step, 68 every 10th, 45
+   plain), so the ratios include the wider rows. History of the active ratios (every step,
+   every 10th): 15.2 and 6.1 with two rebuilds per active step, 11.1 and 4.5 with one,
+   7.8 and 3.7 with the patch (docs/benchmarks/apr_cost.json).
 2. The scene users run, cases/taylor_green_refined.yaml (split 1 -> 4 inside a square,
    triplet merging outside, the blocks gated by ``every``, a parameter): from one state
    after ``--refined-warm`` of simulated time, the cost per step with the blocks idle
    (``every`` = 1e9: the same particles, conditions evaluated, nobody acts), at the scene's
-   own ``every`` = 10 and at ``every`` = 1, one compiled frame for all three: the ratio is
-   what refinement adds at the same particle count (the issue's target: at most 1.5).
+   own ``every`` = 10 and at ``every`` = 1, one compiled frame for all three, timed in
+   turn: the ratio is what refinement adds at the same particle count (the issue's
+   target: at most 1.5; 1.06 and 1.12, before the patch 1.23 and 2.09).
 3. The merge step of cases/frozen_taylor_green_merging.yaml (every particle a candidate,
    partners searched within 0.5, ~1,600 neighbours per particle): merges per second.
 
@@ -115,7 +112,9 @@ def fitted(program, params, state, t0: float, t1: float):
     raise SystemExit("the neighbour list keeps overflowing")
 
 
-def frame_time(scene: Scene, frame: float, repeats: int) -> dict:
+def prepared_frame(scene: Scene, frame: float):
+    """``(one, first)``: a function that runs one frame of ``frame`` from the scene's state
+    (with a list fitted to it) and blocks, and its compiled first result."""
     runner = FrameRunner(scene.program)
     state = scene.state
     if scene.program.interactions is not None:
@@ -127,9 +126,14 @@ def frame_time(scene: Scene, frame: float, repeats: int) -> dict:
         return out
 
     first = one()  # compiles
-    med, times = median_time(one, repeats)
-    steps = first.steps
     assert not first.overflow
+    return one, first, state
+
+
+def frame_row(scene: Scene, first, state, times: list[float]) -> dict:
+    """The figures of one variant from its frame times."""
+    med = statistics.median(times)
+    steps = first.steps
     counters = {k: int(v) for k, v in first.state.counters.items()}
     split_ids = 0  # ids handed out to daughters (each merge hands out two)
     if "next_id" in counters:
@@ -145,6 +149,16 @@ def frame_time(scene: Scene, frame: float, repeats: int) -> dict:
         "frame_seconds": times,
         "microseconds_per_particle_step": med / (scene.plan.n * steps) * 1e6,
     }
+
+
+def interleaved(frames: dict, repeats: int) -> dict[str, list[float]]:
+    """Frame times of every variant in turn, repeat after repeat: a slow spell of the
+    machine slows all of them, not one."""
+    times: dict[str, list[float]] = {label: [] for label in frames}
+    for _ in range(repeats):
+        for label, one in frames.items():
+            times[label].append(median_time(one, 1)[0])
+    return times
 
 
 def merge_rate(repeats: int) -> dict:
@@ -193,11 +207,7 @@ def refined_cost(path: Path, warm: float, frame: float, repeats: int) -> dict:
 
         frames[label] = one
         firsts[label] = one()  # compiles once, for the first variant
-    # the variants in turn, repeat after repeat: a slow spell of the machine slows all three
-    times_of: dict[str, list[float]] = {label: [] for label in variants}
-    for _ in range(repeats):
-        for label, one in frames.items():
-            times_of[label].append(median_time(one, 1)[0])
+    times_of = interleaved(frames, repeats)
     for label, every in variants.items():
         first, times = firsts[label], times_of[label]
         med = statistics.median(times)
@@ -244,10 +254,15 @@ def main() -> None:
         "active blocks, every step": tgv_text(args.n, ACTIVE, None),
         "active blocks, every 10th step": tgv_text(args.n, EVERY_10, None),
     }
-    rows = {}
+    prepared = {}
     for name, text in variants.items():
         scene = Scene(case_from_text(text, file=TGV))
-        rows[name] = frame_time(scene, args.frame_time, args.repeats)
+        prepared[name] = (scene, *prepared_frame(scene, args.frame_time))
+    times = interleaved({name: p[1] for name, p in prepared.items()}, args.repeats)
+    rows = {
+        name: frame_row(scene, first, state, times[name])
+        for name, (scene, _, first, state) in prepared.items()
+    }
     base = rows["plain"]["frame_seconds_median"]
     print(
         f"Taylor-Green L/dx = {args.n} ({particles} particles), float64, median of {args.repeats}"

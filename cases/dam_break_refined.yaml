@@ -33,7 +33,8 @@
 #      (both blocks copy every other field). The SPH operators take the per-particle support
 #      2h and use the pair's mean, (2 h_i + 2 h_j)/2.
 #   2. The fluid splitter and the merger act every `every` = 5 steps (the original: every
-#      step): a step in which particles split or merge rebuilds the neighbour list. In 5 steps
+#      step), chosen when a step in which particles split or merge rebuilt the neighbour list
+#      (it now patches it, neighbours.update_placed). In 5 steps
 #      (dt = 82 us at H/dx = 20) a particle at 5 m/s moves 2 mm = 0.14 dx, so a split lands
 #      at most that far inside.
 #      `every: 1` gives the original's schedule.

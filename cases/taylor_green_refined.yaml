@@ -30,10 +30,12 @@
 #      a growth of 6 % per merge leaves a support of 2.3 spacings after two merges, the
 #      clumping regime of the appendix A.2 scene. The cap keeps every support within the
 #      cell size (the neighbour search radius).
-#   2. The splitter and the merger act every `every` = 10 steps (the original: every step).
-#      A step in which particles split or merge rebuilds the neighbour list (benchmarks/
-#      apr_cost.py); in 10 steps a particle moves < 0.1 dx, so a split lands at most that far
-#      inside the square. `every: 1` gives the original's schedule.
+#   2. The splitter and the merger act every `every` = 10 steps (the original: every step),
+#      chosen when a step with splits or merges rebuilt the neighbour list; in 10 steps a
+#      particle moves < 0.1 dx, so a split lands at most that far inside the square. Such a
+#      step now patches the list instead, and `every: 1` (the original's schedule) costs
+#      1.12 times a step with idle blocks, `every: 10` 1.06 times (benchmarks/apr_cost.py,
+#      docs/benchmarks/apr_cost.json); the checks below were measured with `every: 10`.
 # The time step follows the smallest h (the fine run's dt once particles are split).
 #
 # Checks (benchmarks/validation/tgv_refined.py, docs/validation/tgv_refined.json; the

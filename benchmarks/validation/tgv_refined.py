@@ -67,9 +67,8 @@ NOTES = (
     "the largest operator radius, the coarse 2h), ~4x a coarse row; it is allocated at 4x the "
     "coarse start's K so the run does not outgrow it (each growth redoes a frame and compiles "
     "anew). Its step therefore costs about slots x K, more than the uniform fine run's step, "
-    "and it takes the fine run's time steps (dt follows the smallest h). A step in which "
-    "particles split or merge also rebuilds the neighbour list; the scene refines every 10 "
-    "steps (`every`)."
+    "and it takes the fine run's time steps (dt follows the smallest h). The scene refines "
+    "every 10 steps (`every`)."
 )
 CONFIGS = {
     "uniform coarse": ("taylor_green_coarse.yaml", 1),
