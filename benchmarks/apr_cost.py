@@ -13,8 +13,8 @@ per second.
    after repeat, the ratio to the plain scene, and the splits and merges per second of the
    active runs. A step whose blocks change the particles patches the neighbour list
    (neighbours.update_placed: the changed particles are taken out and put back, 7-10 ms
-   against a 100 ms rebuild on the refined scene of 2.) instead of rebuilding it, and with
-   few candidates the merger searches their rows alone. A stress test, not the figure for
+   against a 100 ms rebuild on the refined scene of 2.) instead of rebuilding it, and the
+   merger searches only its candidates' rows. A stress test, not the figure for
    users: the SPH sums take the constant mass, so every daughter counts as a whole
    particle, the flow is disturbed, and the skin test rebuilds the list about three times
    as often as in the plain scene (13 rebuilds in a 33-step frame against 3). The particles
@@ -22,14 +22,14 @@ per second.
    refits after an overflow (K = 72-76 columns active every step, 68 every 10th, 45
    plain), so the ratios include the wider rows. History of the active ratios (every step,
    every 10th): 15.2 and 6.1 with two rebuilds per active step, 11.1 and 4.5 with one,
-   7.8 and 3.7 with the patch (docs/benchmarks/apr_cost.json).
+   9.1 and 3.8 with the patch (docs/benchmarks/apr_cost.json).
 2. The scene users run, cases/taylor_green_refined.yaml (split 1 -> 4 inside a square,
    triplet merging outside, the blocks gated by ``every``, a parameter): from one state
    after ``--refined-warm`` of simulated time, the cost per step with the blocks idle
    (``every`` = 1e9: the same particles, conditions evaluated, nobody acts), at the scene's
    own ``every`` = 10 and at ``every`` = 1, one compiled frame for all three, timed in
    turn: the ratio is what refinement adds at the same particle count (the issue's
-   target: at most 1.5; 1.06 and 1.12, before the patch 1.23 and 2.09).
+   target: at most 1.5; 1.03 and 1.15, before the patch 1.23 and 2.09).
 3. The merge step of cases/frozen_taylor_green_merging.yaml (every particle a candidate,
    partners searched within 0.5, ~1,600 neighbours per particle): merges per second.
 

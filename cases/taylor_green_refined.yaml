@@ -34,7 +34,7 @@
 #      chosen when a step with splits or merges rebuilt the neighbour list; in 10 steps a
 #      particle moves < 0.1 dx, so a split lands at most that far inside the square. Such a
 #      step now patches the list instead, and `every: 1` (the original's schedule) costs
-#      1.12 times a step with idle blocks, `every: 10` 1.06 times (benchmarks/apr_cost.py,
+#      1.15 times a step with idle blocks, `every: 10` 1.03 times (benchmarks/apr_cost.py,
 #      docs/benchmarks/apr_cost.json); the checks below were measured with `every: 10`.
 # The time step follows the smallest h (the fine run's dt once particles are split).
 #

@@ -116,23 +116,24 @@ class PairContext:
         real = valid & (idx < self.nl.n_particles) & (dist < self.owner.radius)
         return jnp.where(real, idx, -1), dist, real
 
-    def neighbours_before_arrivals(self, rows=None):
-        """:meth:`real_neighbours` and ``r_ji`` on the list as it was before the particles that
-        came since its build (:func:`~nauticle_jax.neighbours.update_for_moves`: rebuilt
-        only if particles moved): ``(slots, dist, real, r_ji)``, ``(N, K)`` or, for the
-        particle slots ``rows`` ``(R,)`` only (entries ``>= N``: empty rows), ``(R, K)``.
-        The pairs of particles alive at the build and now are all there; particles placed
-        since (this step's daughters) have none and are no one's neighbour, those removed
-        since are masked. Nothing is cached: the step's equations still get a list with
-        every particle."""
-        spec, nl = self.owner.spec, self.nl
+    def list_before_arrivals(self) -> nb.NeighbourList:
+        """The list as it was before the particles that came since its build
+        (:func:`~nauticle_jax.neighbours.update_for_moves`: rebuilt only if particles moved):
+        the pairs of particles alive at the build and now are all there; particles placed
+        since (this step's daughters) have none and are no one's neighbour. Nothing is
+        cached: the step's equations still get a list with every particle."""
         if self.moved:
-            nl = nb.update_for_moves(spec, nl, self.r, self.alive)
-        r_ji, dist, mask = nb.pair_geometry(spec, nl, self.r, rows)
+            return nb.update_for_moves(self.owner.spec, self.nl, self.r, self.alive)
+        return self.nl
+
+    def rows_before_arrivals(self, nl: nb.NeighbourList, rows):
+        """:meth:`real_neighbours` and ``r_ji`` of the particle slots ``rows`` ``(R,)`` int32
+        (entries ``>= N``: empty rows) on ``nl`` (:meth:`list_before_arrivals`), with the
+        particles removed since its build masked: ``(slots, dist, real, r_ji)``, ``(R, K)``
+        (``r_ji`` ``(R, K, d)``)."""
+        r_ji, dist, mask = nb.pair_geometry(self.owner.spec, nl, self.r, rows)
         n = nl.n_particles
-        idx = nl.idx
-        if rows is not None:
-            idx = jnp.take(idx, rows, axis=0, mode="fill", fill_value=nl.sentinel)
+        idx = jnp.take(nl.idx, rows, axis=0, mode="fill", fill_value=nl.sentinel)
         real = mask & (dist > SELF_DISTANCE) & (idx < n) & (dist < self.owner.radius)
         if self.alive is not None:  # particles removed since the build
             real = real & jnp.take(self.alive, idx, mode="fill", fill_value=False)

@@ -7,14 +7,13 @@ Inside the jitted step, vectorised over all candidates:
    takes its two nearest such neighbours from the neighbour list (within its radius, the
    original's cell stencil; mirrored ghosts are not partners), as the list was before the
    particles the step's earlier blocks placed (a splitter's daughters, an emitter's
-   particles; :meth:`~nauticle_jax.interactions.PairContext.neighbours_before_arrivals`):
+   particles; :meth:`~nauticle_jax.interactions.PairContext.list_before_arrivals`):
    they are neither partners nor candidates with partners until the next step, and the list
    is not rebuilt for them (it is rebuilt if particles moved). The original's merger also
-   searches the cell lists of the step's start, which do not hold the daughters. With at
-   most :func:`~nauticle_jax.neighbours.placement_room` candidates (a few outside a
-   refined region) only their rows are searched and merged, else every row (the same
-   merges either way; on the refined Taylor-Green scene the search on every row was most
-   of the cost of a step with merges).
+   searches the cell lists of the step's start, which do not hold the daughters. Only the
+   candidates' rows are searched, :func:`~nauticle_jax.neighbours.placement_room` rows at
+   a time (on the refined Taylor-Green scene the search on every row was most of the cost
+   of a step with merges).
 2. Triplets that share no particle are chosen in parallel
    (:func:`~nauticle_jax.merging.resolve_triplets`, the same selection as the original's
    serial pass in index order).
@@ -45,7 +44,7 @@ import numpy as np
 from . import merging
 from .errors import CaseError
 from .neighbours import placement_room
-from .population import NEXT_ID, choose, per_particle_scalar, settle, when
+from .population import NEXT_ID, per_particle_scalar, settle, when
 
 MERGED = "merged"
 SKIPPED = "merge_skipped"
@@ -151,28 +150,52 @@ def merge(program, ctx, block) -> None:
     when(program, ctx, jnp.any(wants), lambda: _merge(program, ctx, block, values, wants))
 
 
-def _merge(program, ctx, block, values, wants) -> None:
-    """The merges of a step with candidates: searched on the rows of the candidates alone
-    when there are at most :func:`~nauticle_jax.neighbours.placement_room` of them (a few
-    outside a refined region), else on every row; the same merges either way."""
-    n = ctx.n
+def _search(pc, values, wants, count: int):
+    """Each candidate's ``count`` nearest eligible partners: ``(partners, found, offsets)``,
+    ``(N, count)`` slots (-1: none), bool and ``(N, count, d)`` partner offsets ``r_ji``.
+
+    Searched on the list as it was before this step's newcomers (no rebuild for them), on
+    the candidates' rows alone, :func:`~nauticle_jax.neighbours.placement_room` rows at a
+    time in slot order (a few chunks outside a refined region: the search on all ``N x K``
+    entries was most of the cost of a step with merges there); the rows of non-candidates
+    find nothing. Row by row the same arithmetic as a search on every row.
+    """
+    nl = pc.list_before_arrivals()
+    n = nl.n_particles
     room = placement_room(n)
-    if room >= n:
-        _merge_rows(program, ctx, block, values, wants, None)
-        return
-    rows = jnp.nonzero(wants, size=room, fill_value=n)[0].astype(jnp.int32)
-    choose(
-        program,
-        ctx,
-        jnp.sum(wants) <= room,
-        lambda: _merge_rows(program, ctx, block, values, wants, rows),
-        lambda: _merge_rows(program, ctx, block, values, wants, None),
+    chunks = -(-n // room)
+    order = jnp.nonzero(wants, size=chunks * room, fill_value=n)[0].astype(jnp.int32)
+    d = pc.r.shape[1]
+    start = (
+        jnp.full((n, count), -1, jnp.int32),
+        jnp.zeros((n, count), bool),
+        jnp.zeros((n, count, d), pc.r.dtype),
     )
 
+    def chunk(c, carry):
+        partners, found, offsets = carry
+        rows = jax.lax.dynamic_slice(order, (c * room,), (room,))
+        slots, dist, real, r_ji = pc.rows_before_arrivals(nl, rows)  # (room, K)
+        safe = jnp.where(real, slots, 0)
+        partner_ok = (
+            real
+            & (values["neighbor_condition"][safe] != 0)
+            & (dist < values["max_neighbor_distance"][safe])
+        )
+        col, hit = _nearest(jnp.where(partner_ok, dist, jnp.inf), count)
+        mine = jnp.where(hit, jnp.take_along_axis(slots, col, axis=1), -1)
+        offset = jnp.take_along_axis(r_ji, col[:, :, None], axis=1)
+        return (
+            partners.at[rows].set(mine, mode="drop"),
+            found.at[rows].set(hit, mode="drop"),
+            offsets.at[rows].set(offset, mode="drop"),
+        )
 
-def _merge_rows(program, ctx, block, values, wants, rows) -> None:
-    """:func:`_merge` with the candidates in the slots ``rows`` ``(R,)`` int32 (ascending,
-    ``n`` for none) or in every slot (``None``)."""
+    used = (jnp.sum(wants, dtype=jnp.int32) + room - 1) // room
+    return jax.lax.fori_loop(0, used, chunk, start)
+
+
+def _merge(program, ctx, block, values, wants) -> None:
     pc = ctx.interactions
     assert pc is not None, "a scene with a merger builds a neighbour list (plan.py)"
     n, dtype = ctx.n, ctx.dtype
@@ -191,34 +214,19 @@ def _merge_rows(program, ctx, block, values, wants, rows) -> None:
             f"the merger's velocity_field '{block.velocity_field}' must be a vector field like r",
             hint=f"at {block.where}",
         )
-    # partners from the list as it was before this step's newcomers (no rebuild for them)
-    slots, dist, real, r_ji = pc.neighbours_before_arrivals(rows)  # (R, K), R = N or rows
-    safe = jnp.where(real, slots, 0)
-    partner_ok = (
-        real
-        & (values["neighbor_condition"][safe] != 0)
-        & (dist < values["max_neighbor_distance"][safe])
-    )
     count = 1 if block.pairwise else 2
-    col, found = _nearest(jnp.where(partner_ok, dist, jnp.inf), count)
-    partners = jnp.where(found, jnp.take_along_axis(slots, col, axis=1), -1)  # (R, count)
-    if rows is None:
-        me = jnp.arange(n, dtype=i32)
-    else:  # candidates in slot order: the same priorities as over every slot
-        me = rows
-        wants = jnp.take(wants, rows, mode="fill", fill_value=False)
+    partners, found, offsets = _search(pc, values, wants, count)
     wants = wants & jnp.all(found, axis=1)
+    me = jnp.arange(n, dtype=i32)
     if block.pairwise:  # a private third member per candidate: pairs conflict only by pairs
         chosen = merging.resolve_triplets(me, partners[:, 0], me + n, wants, num_particles=2 * n)
     else:
         chosen = merging.resolve_triplets(
             me, partners[:, 0], partners[:, 1], wants, num_particles=n
         )
-    r = jnp.take(fields["r"], me, axis=0, mode="clip")  # (R, d): 2-D or 3-D (plan.py)
-    offsets = jnp.take_along_axis(r_ji, col[:, :, None], axis=1)  # (R, count, d)
+    r = fields["r"]  # (N, d): merging scenes are 2-D or 3-D (plan.py)
     x = jnp.concatenate([r[:, None, :], r[:, None, :] + offsets], axis=1)
-    # padding rows (me = n, never accepted) read the last slot
-    members = jnp.concatenate([jnp.minimum(me, n - 1)[:, None], jnp.maximum(partners, 0)], 1)
+    members = jnp.concatenate([me[:, None], jnp.maximum(partners, 0)], axis=1)
     v = velocity[members]
     m = fields[block.mass_field][members]
     h = fields[block.radius_field][members]
@@ -232,7 +240,7 @@ def _merge_rows(program, ctx, block, values, wants, rows) -> None:
     done = chosen.accepted & out.ok
     skipped = chosen.accepted & ~out.ok
     # destinations: the candidate's slot, then (triplets) its first partner's
-    template = members[:, 0] if block.pairwise else members[:, 1]
+    template = me if block.pairwise else members[:, 1]
     dest = [jnp.where(done, me, n)] + ([] if block.pairwise else [jnp.where(done, template, n)])
     freed = jnp.where(done, members[:, -1], n)
 
@@ -244,7 +252,7 @@ def _merge_rows(program, ctx, block, values, wants, rows) -> None:
 
     for name, value in list(fields.items()):
         if name == "periodic_jump":  # the new positions are unwrapped about the candidate
-            fields[name] = write(value, [value[members[:, 0]]] * len(dest))
+            fields[name] = write(value, [value[me]] * len(dest))
         elif name != "id":
             fields[name] = write(value, [value[template]] * len(dest))
     for name in list(ctx.history):

@@ -700,13 +700,15 @@ def update_placed(
         full = full | near_now | near_then
 
     def patched():
-        new, fits = _reinsert(spec, nl, r, alive, changed, room)
-        return lax.cond(fits, lambda: new, lambda: _rebuild(spec, nl, r, given))
+        return lax.cond(
+            n_changed > 0,
+            lambda: _reinsert(spec, nl, r, alive, changed, room),
+            lambda: (nl, jnp.ones((), bool)),
+        )
 
-    def partial():
-        return lax.cond(n_changed > 0, patched, lambda: nl)
-
-    return lax.cond(full, lambda: _rebuild(spec, nl, r, given), partial)
+    # one rebuild in the program (each copy costs compile time)
+    new, fits = lax.cond(full, lambda: (nl, jnp.zeros((), bool)), patched)
+    return lax.cond(fits, lambda: new, lambda: _rebuild(spec, nl, r, given))
 
 
 def _reinsert(spec: NeighbourSpec, nl: NeighbourList, r, alive, changed, room: int):

@@ -102,12 +102,6 @@ def when(program, ctx, active, apply) -> None:
     draws random numbers *before*, outside the branch, so that both branches agree on the
     draws.
     """
-    choose(program, ctx, active, apply, None)
-
-
-def choose(program, ctx, pred, apply, otherwise) -> None:
-    """:func:`when` with a second update: ``apply()`` where ``pred`` holds, else
-    ``otherwise()`` (``None``: nothing), inside one ``lax.cond``."""
     pc = ctx.interactions
     snap = None if pc is None else pc.snapshot()
 
@@ -124,21 +118,17 @@ def choose(program, ctx, pred, apply, otherwise) -> None:
     def save():
         return (dict(ctx.fields), dict(ctx.history), dict(ctx.counters), ctx.alive())
 
-    def branch(update):
-        def run(carry):
-            load(carry)
-            update()
-            out = save()
-            if pc is not None:
-                pc.restore(snap)
-                ctx.interactions = pc
-            return out
-
-        return run
+    def yes(carry):
+        load(carry)
+        apply()
+        out = save()
+        if pc is not None:
+            pc.restore(snap)
+            ctx.interactions = pc
+        return out
 
     start = save()
-    skip = (lambda carry: carry) if otherwise is None else branch(otherwise)
-    result = jax.lax.cond(pred, branch(apply), skip, start)
+    result = jax.lax.cond(active, yes, lambda carry: carry, start)
     load(result)
     program.set_alive(ctx, result[3])  # also recomputes the built-ins traced in the branch
 

@@ -415,19 +415,20 @@ def test_pairwise_merges_into_one_and_loses_the_pairs_spin(scenes):
 
 
 @pytest.mark.parametrize("kind", [2, 3, "pairwise"])
-def test_a_few_candidates_are_searched_on_their_rows_alone(scenes, kind, monkeypatch):
-    """At most ``placement_room(N)`` candidates: the partner search runs on their rows only,
-    with the serial rule's merges, and gives the very state of the search on every row."""
+def test_the_candidates_rows_are_searched_a_chunk_at_a_time(scenes, kind, monkeypatch):
+    """The partner search runs on the candidates' rows, ``placement_room(N)`` at a time:
+    with several chunks it gives the serial rule's merges and the very state of one
+    chunk holding every row."""
     s = scenes[kind]
-    state = random_selection(s, s.scene.state, 7, fraction=0.1)
+    state = random_selection(s, s.scene.state, 7, fraction=0.3)
     f, a = host(state.fields), np.asarray(state.alive)
     wanting = int(np.sum((f["sel"] > 0.5) & a))
-    assert 5 <= wanting <= placement_room(a.shape[0])  # the rows-only branch
+    assert wanting > 2 * placement_room(a.shape[0])  # three chunks or more
     selection = serial_selection(f, a, s.radius, partners=1 if s.pairwise else 2)
     assert len(selection) >= 3
     after = s.go(state)
     check_merge(s, state, after, selection)
-    monkeypatch.setattr(merger, "placement_room", lambda n: n)  # the search on every row
+    monkeypatch.setattr(merger, "placement_room", lambda n: n)  # one chunk: every row
     everywhere = jax.jit(s.scene.step)(s.scene.params, state)
     for name, value in after.fields.items():
         np.testing.assert_array_equal(np.asarray(value), np.asarray(everywhere.fields[name]))
@@ -722,9 +723,9 @@ def test_a_merger_after_a_splitter_does_not_see_the_steps_daughters(tmp_path, mo
 
     from nauticle_jax.interactions import PairContext
 
-    def with_daughters(pc, rows=None):
-        assert rows is None  # a few slots: every row is searched
-        return (*pc.real_neighbours(), pc.geometry()[0])
+    def with_daughters(pc):
+        pc.geometry()  # brings the list up to date: with the daughters
+        return pc.nl
 
-    monkeypatch.setattr(PairContext, "neighbours_before_arrivals", with_daughters)
+    monkeypatch.setattr(PairContext, "list_before_arrivals", with_daughters)
     assert masses() == [3.0, 3.0, 3.0, 3.0, 4.0]  # A + daughter + B merged, C kept
