@@ -142,6 +142,7 @@ def dense_neighbours(
     mask_function: Callable | None,
     cell_capacity: int | None,
     max_occupancy: int,
+    rows=None,
 ) -> tuple[jax.Array, jax.Array]:
     """Build a ``Dense`` jax-md neighbour list at fixed capacity (jittable).
 
@@ -164,12 +165,18 @@ def dense_neighbours(
         cell_capacity: cell-list capacity, or ``None`` for all-pairs candidates (only where
             :func:`uses_cell_list` is False).
         max_occupancy: ``K``, neighbour columns per point.
+        rows: optional ``(R,)`` int32 (cell list only): every point is binned, but candidates
+            and distances are taken for the points ``rows`` alone (an entry ``>= M`` is a
+            padding row with the candidates of point ``M - 1``, to be emptied by
+            ``mask_function``, which then receives the ``(R, C)`` candidates of these rows).
 
     Returns:
-        ``(idx, overflow)``: ``idx`` ``(M, K)`` indices into ``points`` (sentinel ``M``, valid
-        entries of a row first), ``overflow`` ``()`` bool, True when the neighbour columns or
-        the cell list were too small.
+        ``(idx, overflow)``: ``idx`` ``(M, K)`` (or ``(R, K)``) indices into ``points``
+        (sentinel ``M``, valid entries of a row first), ``overflow`` ``()`` bool, True when
+        the neighbour columns or the cell list were too small.
     """
+    if rows is not None and cell_capacity is None:
+        raise ValueError("rows needs a cell list (cell_capacity)")
     if cell_capacity is not None:
         return _cell_neighbours(
             points,
@@ -180,6 +187,7 @@ def dense_neighbours(
             mask_function=mask_function,
             cell_capacity=cell_capacity,
             max_occupancy=max_occupancy,
+            rows=None if rows is None else jnp.asarray(rows, jnp.int32),
         )
     m = points.shape[0]
     cand = jnp.broadcast_to(jnp.arange(m, dtype=jnp.int32)[None, :], (m, m))
@@ -210,8 +218,8 @@ def _cell_neighbours(
     dropped). Same lists in the same order, 1.10-1.14 times as fast on the CPU
     (docs/benchmarks/neighbour_rebuild.json: the Taylor-Green rebuild at 10,000 particles
     33 -> 29 ms). Most of a rebuild is the candidate distances and the running count
-    (``cumsum``), which both versions do. ``rows`` (see :func:`neighbours_of`): only those
-    rows.
+    (``cumsum``), which both versions do. ``rows`` (see :func:`dense_neighbours`): only
+    those rows.
     """
     m, dim = points.shape
     cl_fn = _partition.cell_list(np.asarray(box, np.float32), cutoff, capacity_multiplier)
@@ -229,42 +237,6 @@ def _cell_neighbours(
         points, cand, displacement, cutoff, mask_function, max_occupancy, rows=rows
     )
     return idx, overflow | cl.did_buffer_overflow
-
-
-def neighbours_of(
-    points,
-    rows,
-    *,
-    displacement: Callable,
-    box,
-    cutoff: float,
-    capacity_multiplier: float,
-    mask_function: Callable | None,
-    cell_capacity: int,
-    max_occupancy: int,
-) -> tuple[jax.Array, jax.Array]:
-    """The rows ``rows`` of :func:`dense_neighbours` (cell list only), jittable.
-
-    Bins every point as :func:`dense_neighbours` does, but takes candidates and distances only
-    for the points ``rows`` ``(R,)`` int32 (an entry ``>= M`` is a padding row: its
-    candidates are those of point ``M - 1``, to be emptied by ``mask_function``), which
-    receives the ``(R, C)`` candidates of these rows.
-
-    Returns:
-        ``(idx, overflow)``: ``idx`` ``(R, K)`` (sentinel ``M``, valid entries first, in the
-        order :func:`dense_neighbours` gives them), ``overflow`` as there.
-    """
-    return _cell_neighbours(
-        points,
-        displacement=displacement,
-        box=box,
-        cutoff=cutoff,
-        capacity_multiplier=capacity_multiplier,
-        mask_function=mask_function,
-        cell_capacity=cell_capacity,
-        max_occupancy=max_occupancy,
-        rows=jnp.asarray(rows, jnp.int32),
-    )
 
 
 def _compact(points, cand, displacement, cutoff, mask_function, k, rows=None):

@@ -718,7 +718,6 @@ def _reinsert(spec: NeighbourSpec, nl: NeighbourList, r, alive, changed, room: i
     n, k = nl.idx.shape
     g = nl.ghost_src.shape[0]
     sentinel = n + g
-    assert nl.cell_capacity is not None  # update_placed patches cell lists only
     reference = jnp.where(changed[:, None], r, nl.reference)
     sel = jnp.nonzero(changed, size=room, fill_value=n)[0].astype(jnp.int32)  # (room,)
     # take the changed particles out of every row
@@ -735,9 +734,8 @@ def _reinsert(spec: NeighbourSpec, nl: NeighbourList, r, alive, changed, room: i
         bad = bad_col[cand] | ~row_alive[:, None]
         return jnp.where(bad, sentinel, cand).astype(jnp.int32)
 
-    rows, overflow = _jaxmd.neighbours_of(
+    rows, overflow = _jaxmd.dense_neighbours(
         points,
-        sel,
         displacement=_frame_displacement(lay),
         box=lay.box,
         cutoff=lay.cutoff,
@@ -745,6 +743,7 @@ def _reinsert(spec: NeighbourSpec, nl: NeighbourList, r, alive, changed, room: i
         mask_function=mask,
         cell_capacity=nl.cell_capacity,
         max_occupancy=k,
+        rows=sel,
     )
     # append each to the rows of its unchanged real neighbours, one changed particle at a time
     # (a few dozen per step: cheaper than ranking room * K entries by row)
