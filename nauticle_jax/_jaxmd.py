@@ -26,6 +26,7 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 SUPPORTED = ">=0.2.29,<0.3"
 """The jax-md versions this adaptor supports (keep in step with pyproject.toml)."""
@@ -215,10 +216,11 @@ def _cell_neighbours(
     ``(M, 3^D * cell capacity)`` candidate matrix (with every rejected entry written to one
     column, which serialises the scatter) and slices to ``K``; here only the accepted entries
     are scattered, straight into the ``(M, K)`` result (rejected and surplus entries are
-    dropped). Same lists in the same order, 1.10-1.14 times as fast on the CPU
-    (docs/benchmarks/neighbour_rebuild.json: the Taylor-Green rebuild at 10,000 particles
-    33 -> 29 ms). Most of a rebuild is the candidate distances and the running count
-    (``cumsum``), which both versions do. ``rows`` (see :func:`dense_neighbours`): only
+    dropped), and each accepted entry's column comes from :func:`running_count` (packed
+    bits and population counts) instead of a ``cumsum`` over the candidates, which on the
+    CPU was the largest single part of a rebuild. Same lists in the same order, about 2.8
+    times as fast on the CPU (the Taylor-Green rebuild at 10,000 particles, 28 -> 10 ms;
+    docs/benchmarks/neighbour_rebuild.json). ``rows`` (see :func:`dense_neighbours`): only
     those rows.
     """
     m, dim = points.shape
@@ -258,9 +260,44 @@ def _compact(points, cand, displacement, cutoff, mask_function, k, rows=None):
     if mask_function is not None:
         cand = mask_function(cand)  # sentinel M where rejected
     keep = cand < m
-    rank = jnp.cumsum(keep, axis=1, dtype=jnp.int32)  # 1-based column of each kept entry
+    rank, kept = running_count(keep)  # 1-based column of each kept entry; kept per row
     local = jnp.arange(n_rows, dtype=jnp.int32)[:, None]
     target = jnp.where(keep & (rank <= k), local * k + rank - 1, n_rows * k)
     idx = jnp.full((n_rows * k,), m, jnp.int32)
     idx = idx.at[target.reshape(-1)].set(cand.reshape(-1), mode="drop").reshape(n_rows, k)
-    return idx, jnp.max(rank[:, -1], initial=0) > k
+    return idx, jnp.max(kept, initial=0) > k
+
+
+_WORD = 32  # flags per packed word (uint32)
+
+
+def running_count(flags) -> tuple[jax.Array, jax.Array]:
+    """Inclusive running count of ``flags`` along each row, and each row's total.
+
+    ``rank[a, c]`` is the number of True entries in ``flags[a, :c + 1]`` (``jnp.cumsum``'s
+    result), computed without a scan: the flags are packed 32 to a ``uint32`` word, and an
+    entry's count is the population count of the bits below it in its word plus the counts of
+    the words before it (a running sum over ``C / 32`` words). On the CPU this is 3-4 times as
+    fast as ``jnp.cumsum`` over the Taylor-Green rebuild's ``(10000, 180)`` candidates, whose
+    associative scan XLA does not fuse with the distances that produce the flags.
+
+    Args:
+        flags: ``(R, C)`` bool.
+
+    Returns:
+        ``(rank, total)``: ``(R, C)`` and ``(R,)`` int32.
+    """
+    n_rows, n_cols = flags.shape
+    n_words = -(-n_cols // _WORD)
+    padded = jnp.pad(flags, ((0, 0), (0, n_words * _WORD - n_cols)))
+    bits = padded.reshape(n_rows, n_words, _WORD)
+    place = jnp.arange(_WORD, dtype=jnp.uint32)
+    words = jnp.sum(bits.astype(jnp.uint32) << place, axis=2, dtype=jnp.uint32)  # (R, words)
+    per_word = lax.population_count(words).astype(jnp.int32)
+    before = jnp.cumsum(per_word, axis=1, dtype=jnp.int32) - per_word
+    below = (jnp.uint32(1) << place) - jnp.uint32(1)  # the bits below each place
+    within = lax.population_count(words[:, :, None] & below).astype(jnp.int32)
+    rank = before[:, :, None] + within + bits.astype(jnp.int32)
+    return rank.reshape(n_rows, n_words * _WORD)[:, :n_cols], jnp.sum(
+        per_word, axis=1, dtype=jnp.int32
+    )

@@ -723,6 +723,21 @@ def test_all_pairs_compaction_gives_jaxmds_own_lists_in_its_order(dim):
         np.testing.assert_array_equal(np.asarray(idx), np.where(expected < m, expected, m))
 
 
+@pytest.mark.parametrize("width", [1, 31, 32, 33, 64, 180, 250])
+def test_running_count_is_cumsum(width):
+    """The compaction's packed-bit running count equals ``jnp.cumsum`` entry by entry, and its
+    totals the row sums, for random flags of widths below, at and across the 32-bit words
+    (including an all-False and an all-True row)."""
+    rng = np.random.default_rng(width)
+    flags = rng.random((9, width)) < rng.random((9, 1))
+    flags[0] = False
+    flags[1] = True
+    rank, total = jax.jit(_jaxmd.running_count)(jnp.asarray(flags))
+    np.testing.assert_array_equal(np.asarray(rank), np.cumsum(flags, axis=1))
+    np.testing.assert_array_equal(np.asarray(total), flags.sum(axis=1))
+    assert rank.dtype == jnp.int32 and total.dtype == jnp.int32
+
+
 # ------------------------------------------------------------------------- update_for_moves
 def test_update_for_moves_keeps_the_list_for_arrivals_and_departures_only():
     """Particles that come and go do not rebuild the list (newcomers get empty rows, the
