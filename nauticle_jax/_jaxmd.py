@@ -148,8 +148,8 @@ def dense_neighbours(
     """Build a ``Dense`` jax-md neighbour list at fixed capacity (jittable).
 
     With a cell list, jax-md's ``cell_list`` bins the points and :func:`_cell_neighbours`
-    picks and compacts the candidates (the lists jax-md's ``neighbor_list`` gives, about 10 %
-    faster); without one every point is a candidate, compacted the same way (the lists of
+    picks and compacts the candidates (the lists jax-md's ``neighbor_list`` gives, in a
+    fraction of its time); without one every point is a candidate, compacted the same way (the lists of
     jax-md's all-pairs ``neighbor_list``, whose prune scatters int64 indices into an int32
     list under x64: a FutureWarning that later JAX releases make an error). Nothing is sized
     from the data here.
@@ -214,13 +214,11 @@ def _cell_neighbours(
     ``cell_list_candidate_fn`` takes them, and kept when ``|displacement|^2 < cutoff^2``, the
     custom mask and the self mask allow. jax-md then compacts with a scatter over the whole
     ``(M, 3^D * cell capacity)`` candidate matrix (with every rejected entry written to one
-    column, which serialises the scatter) and slices to ``K``; here only the accepted entries
-    are scattered, straight into the ``(M, K)`` result (rejected and surplus entries are
-    dropped), and each accepted entry's column comes from :func:`running_count` (packed
-    bits and population counts) instead of a ``cumsum`` over the candidates, which on the
-    CPU was the largest single part of a rebuild. Same lists in the same order, about 2.8
-    times as fast on the CPU (the Taylor-Green rebuild at 10,000 particles, 28 -> 10 ms;
-    docs/benchmarks/neighbour_rebuild.json). ``rows`` (see :func:`dense_neighbours`): only
+    column, which serialises the scatter) and slices to ``K``; here each row's first ``K``
+    accepted columns are found directly (:func:`first_true_columns`: packed bits and
+    population counts, no ``cumsum`` over the candidates and no scatter), and the result is
+    gathered from them. Same lists in the same order, in a fraction of jax-md's time on the
+    CPU (docs/benchmarks/neighbour_rebuild.json). ``rows`` (see :func:`dense_neighbours`): only
     those rows.
     """
     m, dim = points.shape
@@ -259,45 +257,52 @@ def _compact(points, cand, displacement, cutoff, mask_function, k, rows=None):
     cand = jnp.where((d2 < cutoff * cutoff) & (cand != own), cand, m)
     if mask_function is not None:
         cand = mask_function(cand)  # sentinel M where rejected
-    keep = cand < m
-    rank, kept = running_count(keep)  # 1-based column of each kept entry; kept per row
-    local = jnp.arange(n_rows, dtype=jnp.int32)[:, None]
-    target = jnp.where(keep & (rank <= k), local * k + rank - 1, n_rows * k)
-    idx = jnp.full((n_rows * k,), m, jnp.int32)
-    idx = idx.at[target.reshape(-1)].set(cand.reshape(-1), mode="drop").reshape(n_rows, k)
+    columns, kept = first_true_columns(cand < m, k)  # (R, k), sentinel C
+    padded = jnp.concatenate([cand, jnp.full((n_rows, 1), m, jnp.int32)], axis=1)
+    idx = jnp.take_along_axis(padded, columns, axis=1)
     return idx, jnp.max(kept, initial=0) > k
 
 
 _WORD = 32  # flags per packed word (uint32)
 
 
-def running_count(flags) -> tuple[jax.Array, jax.Array]:
-    """Inclusive running count of ``flags`` along each row, and each row's total.
+def first_true_columns(flags, k: int) -> tuple[jax.Array, jax.Array]:
+    """The columns of each row's first ``k`` True entries, in order, and each row's count.
 
-    ``rank[a, c]`` is the number of True entries in ``flags[a, :c + 1]`` (``jnp.cumsum``'s
-    result), computed without a scan: the flags are packed 32 to a ``uint32`` word, and an
-    entry's count is the population count of the bits below it in its word plus the counts of
-    the words before it (a running sum over ``C / 32`` words). On the CPU this is 3-4 times as
-    fast as ``jnp.cumsum`` over the Taylor-Green rebuild's ``(10000, 180)`` candidates, whose
-    associative scan XLA does not fuse with the distances that produce the flags.
+    ``columns[a, j]`` is the column of the ``j``-th True entry of row ``a`` (``C`` where the
+    row has ``j`` or fewer), found without a scan or a scatter over the ``(R, C)`` flags:
+    the flags are packed 32 to a ``uint32`` word, a running sum over each row's ``C / 32``
+    word counts gives the word holding entry ``j``, and a five-step binary search on
+    population counts finds its bit. The work per output entry is a few integer operations,
+    against a ``cumsum`` over all ``R * C`` flags (which XLA does not fuse with the
+    distances that produce them) and a scatter of every flag, which is what the
+    compaction cost before (docs/benchmarks/neighbour_rebuild.json).
 
     Args:
         flags: ``(R, C)`` bool.
+        k: how many columns per row.
 
     Returns:
-        ``(rank, total)``: ``(R, C)`` and ``(R,)`` int32.
+        ``(columns, count)``: ``(R, k)`` and ``(R,)`` int32.
     """
     n_rows, n_cols = flags.shape
     n_words = -(-n_cols // _WORD)
     padded = jnp.pad(flags, ((0, 0), (0, n_words * _WORD - n_cols)))
-    bits = padded.reshape(n_rows, n_words, _WORD)
+    bits = padded.reshape(n_rows, n_words, _WORD).astype(jnp.uint32)
     place = jnp.arange(_WORD, dtype=jnp.uint32)
-    words = jnp.sum(bits.astype(jnp.uint32) << place, axis=2, dtype=jnp.uint32)  # (R, words)
+    words = jnp.sum(bits << place, axis=2, dtype=jnp.uint32)  # (R, words)
     per_word = lax.population_count(words).astype(jnp.int32)
-    before = jnp.cumsum(per_word, axis=1, dtype=jnp.int32) - per_word
-    below = (jnp.uint32(1) << place) - jnp.uint32(1)  # the bits below each place
-    within = lax.population_count(words[:, :, None] & below).astype(jnp.int32)
-    rank = before[:, :, None] + within + bits.astype(jnp.int32)
-    return rank.reshape(n_rows, n_words * _WORD)[:, :n_cols], jnp.sum(
-        per_word, axis=1, dtype=jnp.int32
-    )
+    through = jnp.cumsum(per_word, axis=1, dtype=jnp.int32)  # True entries up to each word
+    entry = jnp.arange(k, dtype=jnp.int32)[None, :]  # (1, k): 0-based rank among the True
+    holder = jnp.sum(through[:, None, :] <= entry[:, :, None], axis=2, dtype=jnp.int32)
+    holder = jnp.minimum(holder, n_words - 1)  # (R, k) the word holding each entry
+    rank = entry - jnp.take_along_axis(through - per_word, holder, axis=1)  # within its word
+    word = jnp.take_along_axis(words, holder, axis=1)
+    bit = jnp.zeros((n_rows, k), jnp.int32)
+    for step in (16, 8, 4, 2, 1):  # the largest bit with at most `rank` True bits below it
+        below = (jnp.uint32(1) << (bit + step).astype(jnp.uint32)) - jnp.uint32(1)
+        bit = jnp.where(
+            lax.population_count(word & below).astype(jnp.int32) <= rank, bit + step, bit
+        )
+    count = through[:, -1]
+    return jnp.where(entry < count[:, None], holder * _WORD + bit, n_cols), count

@@ -724,18 +724,24 @@ def test_all_pairs_compaction_gives_jaxmds_own_lists_in_its_order(dim):
 
 
 @pytest.mark.parametrize("width", [1, 31, 32, 33, 64, 180, 250])
-def test_running_count_is_cumsum(width):
-    """The compaction's packed-bit running count equals ``jnp.cumsum`` entry by entry, and its
-    totals the row sums, for random flags of widths below, at and across the 32-bit words
-    (including an all-False and an all-True row)."""
+def test_first_true_columns_are_numpys_nonzero(width):
+    """The compaction's bit search gives each row's first ``k`` True columns in order (the
+    column count where the row has fewer) and its count, as ``np.nonzero`` does, for random
+    flags of widths below, at and across the 32-bit words, ``k`` below and above the widths,
+    an all-False and an all-True row."""
     rng = np.random.default_rng(width)
     flags = rng.random((9, width)) < rng.random((9, 1))
     flags[0] = False
     flags[1] = True
-    rank, total = jax.jit(_jaxmd.running_count)(jnp.asarray(flags))
-    np.testing.assert_array_equal(np.asarray(rank), np.cumsum(flags, axis=1))
-    np.testing.assert_array_equal(np.asarray(total), flags.sum(axis=1))
-    assert rank.dtype == jnp.int32 and total.dtype == jnp.int32
+    for k in (1, 5, 40, 300):
+        columns, count = jax.jit(_jaxmd.first_true_columns, static_argnums=1)(jnp.asarray(flags), k)
+        expected = np.full((9, k), width)
+        for a, row in enumerate(flags):
+            found = np.nonzero(row)[0][:k]
+            expected[a, : found.size] = found
+        np.testing.assert_array_equal(np.asarray(columns), expected)
+        np.testing.assert_array_equal(np.asarray(count), flags.sum(axis=1))
+        assert columns.dtype == jnp.int32 and count.dtype == jnp.int32
 
 
 # ------------------------------------------------------------------------- update_for_moves
