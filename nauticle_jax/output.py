@@ -26,15 +26,16 @@ import contextlib
 import io
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import h5py
 import jax
 import jax.numpy as jnp
-import meshio
 import numpy as np
 
 from .errors import CaseError, ResumeError
+
+if TYPE_CHECKING:  # h5py and meshio are imported where used: a scene check never loads them
+    import h5py
 
 H5_NAME = "scene.h5"
 
@@ -80,6 +81,8 @@ def write_vtk(
     ``lines`` adds line cells (bonded pairs): ``(L, 2)`` slot indices of living particles
     and per-line cell data ``name -> (L,)`` (the vertices get 0 in those arrays).
     """
+    import meshio
+
     pts = np.asarray(positions, dtype=np.float64)
     if pts.ndim == 1:
         pts = pts[:, None]
@@ -116,6 +119,8 @@ def write_vtk(
 
 def read_vtk(path: Path, dim: int) -> dict[str, np.ndarray]:
     """Particle data from a VTK file written by nauticle-jax: ``{"r": (N, d), field: ...}``."""
+    import meshio
+
     try:
         mesh = meshio.read(str(path))
     except Exception as err:  # meshio raises many kinds
@@ -132,6 +137,8 @@ class H5Store:
     """Appends frames to ``scene.h5`` and keeps the latest checkpoint."""
 
     def __init__(self, path: Path, mode: str = "w"):
+        import h5py
+
         self.path = Path(path)
         self.file = h5py.File(self.path, mode)
 
@@ -204,6 +211,8 @@ class H5Store:
 
     def truncate_after(self, index: int) -> None:
         """Drop frames with index > ``index`` (a resumed run rewrites them)."""
+        import h5py
+
         if "frames/index" not in self.file:
             return
         idx = self.file["frames/index"][...]
@@ -237,6 +246,8 @@ def _write_tree(group: h5py.Group, tree: dict[str, Any]) -> None:
 
 
 def _read_tree(group: h5py.Group) -> dict[str, Any]:
+    import h5py
+
     out: dict[str, Any] = dict(group.attrs)
     for k, v in group.items():
         out[k] = _read_tree(v) if isinstance(v, h5py.Group) else v[()]
@@ -245,6 +256,8 @@ def _read_tree(group: h5py.Group) -> dict[str, Any]:
 
 def read_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """The checkpoint payload and the file attributes of a ``scene.h5``."""
+    import h5py
+
     try:
         with h5py.File(path, "r") as f:
             if "checkpoint" not in f:
@@ -256,6 +269,8 @@ def read_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
 
 def read_h5_frame(path: Path, frame: int | None) -> dict[str, Any]:
     """One stored frame: ``{"fields": {...}, "variables": {...}, "time": t, "index": k}``."""
+    import h5py
+
     try:
         f = h5py.File(path, "r")
     except OSError as err:
