@@ -244,7 +244,13 @@ def _compact(points, cand, displacement, cutoff, mask_function, k, rows=None):
     are closer than ``cutoff``, not the point itself and allowed by ``mask_function``, and
     compact each row's kept entries, in candidate order, into ``(R, k)`` (sentinel ``M``);
     also whether some row kept more than ``k``. Row ``a`` is point ``a`` (``R = M``) or, with
-    ``rows``, point ``rows[a]`` (padding rows ``>= M`` measure from point ``M - 1``)."""
+    ``rows``, point ``rows[a]`` (padding rows ``>= M`` measure from point ``M - 1``).
+
+    Where ``k`` is at most half the candidates (cell lists: 47 of 180 in the Taylor-Green
+    scene) the kept columns are searched for (:func:`first_true_columns`, work per output
+    entry); where most candidates are kept (all pairs) each kept one is scattered to its
+    rank (:func:`running_count`, work per candidate), which is then cheaper: 51 against 89
+    ms for 2,000 points with 1,200 columns on the CPU."""
     m = points.shape[0]
     extended = jnp.concatenate([points, points[:1]])  # the sentinel row is never kept
     if rows is None:
@@ -257,13 +263,74 @@ def _compact(points, cand, displacement, cutoff, mask_function, k, rows=None):
     cand = jnp.where((d2 < cutoff * cutoff) & (cand != own), cand, m)
     if mask_function is not None:
         cand = mask_function(cand)  # sentinel M where rejected
-    columns, kept = first_true_columns(cand < m, k)  # (R, k), sentinel C
-    padded = jnp.concatenate([cand, jnp.full((n_rows, 1), m, jnp.int32)], axis=1)
-    idx = jnp.take_along_axis(padded, columns, axis=1)
+    keep = cand < m
+    if 2 * k <= cand.shape[1]:  # sparse rows (cell lists): find the kept columns
+        columns, kept = first_true_columns(keep, k)  # (R, k), sentinel C
+        padded = jnp.concatenate([cand, jnp.full((n_rows, 1), m, jnp.int32)], axis=1)
+        idx = jnp.take_along_axis(padded, columns, axis=1)
+    else:  # most candidates kept (all pairs): scatter each kept one to its rank
+        rank, kept = running_count(keep)  # 1-based column of each kept entry
+        local = jnp.arange(n_rows, dtype=jnp.int32)[:, None]
+        target = jnp.where(keep & (rank <= k), local * k + rank - 1, n_rows * k)
+        idx = jnp.full((n_rows * k,), m, jnp.int32)
+        idx = idx.at[target.reshape(-1)].set(cand.reshape(-1), mode="drop").reshape(n_rows, k)
     return idx, jnp.max(kept, initial=0) > k
 
 
 _WORD = 32  # flags per packed word (uint32)
+
+
+def running_count(flags) -> tuple[jax.Array, jax.Array]:
+    """Inclusive running count of ``flags`` along each row, and each row's total.
+
+    ``rank[a, c]`` is the number of True entries in ``flags[a, :c + 1]`` (``jnp.cumsum``'s
+    result), computed without a scan over the columns: the flags are packed 32 to a
+    ``uint32`` word, and an entry's count is the population count of the bits below it in
+    its word plus the counts of the words before it (a running sum over ``C / 32`` words).
+
+    Args:
+        flags: ``(R, C)`` bool.
+
+    Returns:
+        ``(rank, total)``: ``(R, C)`` and ``(R,)`` int32.
+    """
+    n_rows, n_cols = flags.shape
+    n_words = -(-n_cols // _WORD)
+    padded = jnp.pad(flags, ((0, 0), (0, n_words * _WORD - n_cols)))
+    bits = padded.reshape(n_rows, n_words, _WORD)
+    place = jnp.arange(_WORD, dtype=jnp.uint32)
+    words = jnp.sum(bits.astype(jnp.uint32) << place, axis=2, dtype=jnp.uint32)  # (R, words)
+    per_word = lax.population_count(words).astype(jnp.int32)
+    before = jnp.cumsum(per_word, axis=1, dtype=jnp.int32) - per_word
+    below = (jnp.uint32(1) << place) - jnp.uint32(1)  # the bits below each place
+    within = lax.population_count(words[:, :, None] & below).astype(jnp.int32)
+    rank = before[:, :, None] + within + bits.astype(jnp.int32)
+    total = jnp.sum(per_word, axis=1, dtype=jnp.int32)
+    return rank.reshape(n_rows, n_words * _WORD)[:, :n_cols], total
+
+
+_DIRECT_WORDS = 16  # up to this many words per row, count them directly; else bisect
+
+
+def _words_through(through, entry):
+    """For each ``entry`` ``(1, k)``, how many of a row's words have ``through <= entry``.
+
+    ``through`` ``(R, W)`` is non-decreasing along each row. Up to :data:`_DIRECT_WORDS`
+    words every word is compared (``W`` operations per entry, fused); beyond, a binary
+    search (``log2 W`` gathers per entry), so that an all-pairs list of thousands of points
+    does not cost ``k * W`` per row."""
+    n_rows, n_words = through.shape
+    if n_words <= _DIRECT_WORDS:
+        return jnp.sum(through[:, None, :] <= entry[:, :, None], axis=2, dtype=jnp.int32)
+    found = jnp.zeros((n_rows, entry.shape[1]), jnp.int32)  # words known to be <= entry
+    step = 1 << (n_words.bit_length() - 1)
+    while step:
+        probe = found + step
+        ok = probe <= n_words
+        value = jnp.take_along_axis(through, jnp.minimum(probe, n_words) - 1, axis=1)
+        found = jnp.where(ok & (value <= entry), probe, found)
+        step >>= 1
+    return found
 
 
 def first_true_columns(flags, k: int) -> tuple[jax.Array, jax.Array]:
@@ -272,11 +339,11 @@ def first_true_columns(flags, k: int) -> tuple[jax.Array, jax.Array]:
     ``columns[a, j]`` is the column of the ``j``-th True entry of row ``a`` (``C`` where the
     row has ``j`` or fewer), found without a scan or a scatter over the ``(R, C)`` flags:
     the flags are packed 32 to a ``uint32`` word, a running sum over each row's ``C / 32``
-    word counts gives the word holding entry ``j``, and a five-step binary search on
-    population counts finds its bit. The work per output entry is a few integer operations,
-    against a ``cumsum`` over all ``R * C`` flags (which XLA does not fuse with the
-    distances that produce them) and a scatter of every flag, which is what the
-    compaction cost before (docs/benchmarks/neighbour_rebuild.json).
+    word counts gives the word holding entry ``j`` (:func:`_words_through`), and a
+    five-step binary search on population counts finds its bit. The work per output entry
+    is a few integer operations, against a ``cumsum`` over all ``R * C`` flags (which XLA
+    does not fuse with the distances that produce them) and a scatter of every flag, which
+    is what the compaction cost before (docs/benchmarks/neighbour_rebuild.json).
 
     Args:
         flags: ``(R, C)`` bool.
@@ -294,8 +361,7 @@ def first_true_columns(flags, k: int) -> tuple[jax.Array, jax.Array]:
     per_word = lax.population_count(words).astype(jnp.int32)
     through = jnp.cumsum(per_word, axis=1, dtype=jnp.int32)  # True entries up to each word
     entry = jnp.arange(k, dtype=jnp.int32)[None, :]  # (1, k): 0-based rank among the True
-    holder = jnp.sum(through[:, None, :] <= entry[:, :, None], axis=2, dtype=jnp.int32)
-    holder = jnp.minimum(holder, n_words - 1)  # (R, k) the word holding each entry
+    holder = jnp.minimum(_words_through(through, entry), n_words - 1)  # (R, k) its word
     rank = entry - jnp.take_along_axis(through - per_word, holder, axis=1)  # within its word
     word = jnp.take_along_axis(words, holder, axis=1)
     bit = jnp.zeros((n_rows, k), jnp.int32)

@@ -648,6 +648,7 @@ def test_cell_compaction_gives_jaxmds_own_lists_in_its_order(dim):
     ref = fns.allocate(points)
     assert ref.cell_list_capacity is not None  # the cell-list path
     for k in (ref.max_occupancy, int(np.max(np.sum(np.asarray(ref.idx) < m, axis=1))) - 1):
+        assert 2 * k <= 3**dim * ref.cell_list_capacity  # the column search, not the scatter
         idx, overflow = jax.jit(
             lambda p, k=k: _jaxmd.dense_neighbours(
                 p,
@@ -703,6 +704,8 @@ def test_all_pairs_compaction_gives_jaxmds_own_lists_in_its_order(dim):
     ref = fns.allocate(points)
     assert ref.cell_list_capacity is None  # the all-pairs path
     fullest = int(np.max(np.sum(np.asarray(ref.idx) < m, axis=1)))
+    # 2-D keeps most candidates (the scatter compaction), 3-D under half (the column search)
+    assert (2 * (fullest - 1) > m) == (dim == 2)
     for k, overflows in ((ref.max_occupancy, False), (fullest - 1, True)):
         with warnings.catch_warnings():
             warnings.simplefilter("error", FutureWarning)
@@ -724,11 +727,27 @@ def test_all_pairs_compaction_gives_jaxmds_own_lists_in_its_order(dim):
 
 
 @pytest.mark.parametrize("width", [1, 31, 32, 33, 64, 180, 250])
+def test_running_count_is_cumsum(width):
+    """The all-pairs compaction's packed-bit running count equals ``jnp.cumsum`` entry by
+    entry, and its totals the row sums, for random flags of widths below, at and across the
+    32-bit words (including an all-False and an all-True row)."""
+    rng = np.random.default_rng(width)
+    flags = rng.random((9, width)) < rng.random((9, 1))
+    flags[0] = False
+    flags[1] = True
+    rank, total = jax.jit(_jaxmd.running_count)(jnp.asarray(flags))
+    np.testing.assert_array_equal(np.asarray(rank), np.cumsum(flags, axis=1))
+    np.testing.assert_array_equal(np.asarray(total), flags.sum(axis=1))
+    assert rank.dtype == jnp.int32 and total.dtype == jnp.int32
+
+
+@pytest.mark.parametrize("width", [1, 31, 32, 33, 64, 180, 250, 512, 513, 1000])
 def test_first_true_columns_are_numpys_nonzero(width):
     """The compaction's bit search gives each row's first ``k`` True columns in order (the
     column count where the row has fewer) and its count, as ``np.nonzero`` does, for random
-    flags of widths below, at and across the 32-bit words, ``k`` below and above the widths,
-    an all-False and an all-True row."""
+    flags of widths below, at and across the 32-bit words (up to 16 words per row, counted
+    directly, and beyond, bisected), ``k`` below and above the widths, an all-False and an
+    all-True row."""
     rng = np.random.default_rng(width)
     flags = rng.random((9, width)) < rng.random((9, 1))
     flags[0] = False
