@@ -22,6 +22,7 @@ import importlib.metadata
 import importlib.util
 import sys
 from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -266,7 +267,7 @@ def _compact(points, cand, displacement, cutoff, mask_function, k, rows=None):
     keep = cand < m
     if 2 * k <= cand.shape[1]:  # sparse rows (cell lists): find the kept columns
         columns, kept = first_true_columns(keep, k)  # (R, k), sentinel C
-        padded = jnp.concatenate([cand, jnp.full((n_rows, 1), m, jnp.int32)], axis=1)
+        padded = jnp.pad(cand, ((0, 0), (0, 1)), constant_values=m)
         idx = jnp.take_along_axis(padded, columns, axis=1)
     else:  # most candidates kept (all pairs): scatter each kept one to its rank
         rank, kept = running_count(keep)  # 1-based column of each kept entry
@@ -278,6 +279,8 @@ def _compact(points, cand, displacement, cutoff, mask_function, k, rows=None):
 
 
 _WORD = 32  # flags per packed word (uint32)
+_PLACE = np.arange(_WORD, dtype=np.uint32)  # each flag's bit in its word (a NumPy constant:
+# jnp.arange here would be computed eagerly, one small XLA compilation per operation)
 
 
 def running_count(flags) -> tuple[jax.Array, jax.Array]:
@@ -298,11 +301,10 @@ def running_count(flags) -> tuple[jax.Array, jax.Array]:
     n_words = -(-n_cols // _WORD)
     padded = jnp.pad(flags, ((0, 0), (0, n_words * _WORD - n_cols)))
     bits = padded.reshape(n_rows, n_words, _WORD)
-    place = jnp.arange(_WORD, dtype=jnp.uint32)
-    words = jnp.sum(bits.astype(jnp.uint32) << place, axis=2, dtype=jnp.uint32)  # (R, words)
+    words = jnp.sum(bits.astype(jnp.uint32) << _PLACE, axis=2, dtype=jnp.uint32)  # (R, words)
     per_word = lax.population_count(words).astype(jnp.int32)
     before = jnp.cumsum(per_word, axis=1, dtype=jnp.int32) - per_word
-    below = (jnp.uint32(1) << place) - jnp.uint32(1)  # the bits below each place
+    below = (np.uint32(1) << _PLACE) - np.uint32(1)  # the bits below each place
     within = lax.population_count(words[:, :, None] & below).astype(jnp.int32)
     rank = before[:, :, None] + within + bits.astype(jnp.int32)
     total = jnp.sum(per_word, axis=1, dtype=jnp.int32)
@@ -322,15 +324,15 @@ def _words_through(through, entry):
     n_rows, n_words = through.shape
     if n_words <= _DIRECT_WORDS:
         return jnp.sum(through[:, None, :] <= entry[:, :, None], axis=2, dtype=jnp.int32)
-    found = jnp.zeros((n_rows, entry.shape[1]), jnp.int32)  # words known to be <= entry
-    step = 1 << (n_words.bit_length() - 1)
+    step = 1 << (n_words.bit_length() - 1)  # <= n_words: the first probe is in range
+    found = jnp.where(through[:, step - 1 : step] <= entry, step, 0)  # words known <= entry
+    step >>= 1
     while step:
         probe = found + step
-        ok = probe <= n_words
         value = jnp.take_along_axis(through, jnp.minimum(probe, n_words) - 1, axis=1)
-        found = jnp.where(ok & (value <= entry), probe, found)
+        found = jnp.where((probe <= n_words) & (value <= entry), probe, found)
         step >>= 1
-    return found
+    return found.astype(jnp.int32)
 
 
 def first_true_columns(flags, k: int) -> tuple[jax.Array, jax.Array]:
@@ -356,17 +358,19 @@ def first_true_columns(flags, k: int) -> tuple[jax.Array, jax.Array]:
     n_words = -(-n_cols // _WORD)
     padded = jnp.pad(flags, ((0, 0), (0, n_words * _WORD - n_cols)))
     bits = padded.reshape(n_rows, n_words, _WORD).astype(jnp.uint32)
-    place = jnp.arange(_WORD, dtype=jnp.uint32)
-    words = jnp.sum(bits << place, axis=2, dtype=jnp.uint32)  # (R, words)
+    words = jnp.sum(bits << _PLACE, axis=2, dtype=jnp.uint32)  # (R, words)
     per_word = lax.population_count(words).astype(jnp.int32)
     through = jnp.cumsum(per_word, axis=1, dtype=jnp.int32)  # True entries up to each word
-    entry = jnp.arange(k, dtype=jnp.int32)[None, :]  # (1, k): 0-based rank among the True
+    entry = np.arange(k, dtype=np.int32)[None, :]  # (1, k): 0-based rank among the True
     holder = jnp.minimum(_words_through(through, entry), n_words - 1)  # (R, k) its word
     rank = entry - jnp.take_along_axis(through - per_word, holder, axis=1)  # within its word
     word = jnp.take_along_axis(words, holder, axis=1)
-    bit = jnp.zeros((n_rows, k), jnp.int32)
+    bit: Any = 0  # (R, k) after the first step
     for step in (16, 8, 4, 2, 1):  # the largest bit with at most `rank` True bits below it
-        below = (jnp.uint32(1) << (bit + step).astype(jnp.uint32)) - jnp.uint32(1)
+        if isinstance(bit, int):  # the first step: a constant mask
+            below = np.uint32((1 << (bit + step)) - 1)
+        else:
+            below = (jnp.uint32(1) << (bit + step).astype(jnp.uint32)) - jnp.uint32(1)
         bit = jnp.where(
             lax.population_count(word & below).astype(jnp.int32) <= rank, bit + step, bit
         )
