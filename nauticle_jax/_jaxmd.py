@@ -150,10 +150,10 @@ def dense_neighbours(
 
     With a cell list, jax-md's ``cell_list`` bins the points and :func:`_cell_neighbours`
     picks and compacts the candidates (the lists jax-md's ``neighbor_list`` gives, in a
-    fraction of its time); without one every point is a candidate, compacted the same way (the lists of
-    jax-md's all-pairs ``neighbor_list``, whose prune scatters int64 indices into an int32
-    list under x64: a FutureWarning that later JAX releases make an error). Nothing is sized
-    from the data here.
+    fraction of its time); without one every point is a candidate, compacted by the same
+    :func:`_compact` (the lists of jax-md's all-pairs ``neighbor_list``, whose prune
+    scatters int64 indices into an int32 list under x64: a FutureWarning that later JAX
+    releases make an error). Nothing is sized from the data here.
 
     Args:
         points: ``(M, D)`` positions in jax-md's frame (``0 <= x < box`` on periodic axes),
@@ -217,10 +217,11 @@ def _cell_neighbours(
     ``(M, 3^D * cell capacity)`` candidate matrix (with every rejected entry written to one
     column, which serialises the scatter) and slices to ``K``; here each row's first ``K``
     accepted columns are found directly (:func:`first_true_columns`: packed bits and
-    population counts, no ``cumsum`` over the candidates and no scatter), and the result is
+    population counts, no ``cumsum`` over the candidates and no scatter; see
+    :func:`_compact` for rows that keep most of their candidates), and the result is
     gathered from them. Same lists in the same order, in a fraction of jax-md's time on the
-    CPU (docs/benchmarks/neighbour_rebuild.json). ``rows`` (see :func:`dense_neighbours`): only
-    those rows.
+    CPU (docs/benchmarks/neighbour_rebuild.json). ``rows`` (see :func:`dense_neighbours`):
+    only those rows.
     """
     m, dim = points.shape
     cl_fn = _partition.cell_list(np.asarray(box, np.float32), cutoff, capacity_multiplier)
@@ -250,8 +251,9 @@ def _compact(points, cand, displacement, cutoff, mask_function, k, rows=None):
     Where ``k`` is at most half the candidates (cell lists: 47 of 180 in the Taylor-Green
     scene) the kept columns are searched for (:func:`first_true_columns`, work per output
     entry); where most candidates are kept (all pairs) each kept one is scattered to its
-    rank (:func:`running_count`, work per candidate), which is then cheaper: 51 against 89
-    ms for 2,000 points with 1,200 columns on the CPU."""
+    rank (:func:`running_count`, work per candidate), which is then cheaper: 40 against 89
+    ms for 2,000 all-pairs points with 1,200 columns on the CPU (51 ms with ``jnp.cumsum``
+    for the ranks)."""
     m = points.shape[0]
     extended = jnp.concatenate([points, points[:1]])  # the sentinel row is never kept
     if rows is None:
