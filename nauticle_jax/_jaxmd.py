@@ -285,6 +285,16 @@ _PLACE = np.arange(_WORD, dtype=np.uint32)  # each flag's bit in its word (a Num
 # jnp.arange here would be computed eagerly, one small XLA compilation per operation)
 
 
+def _pack(flags) -> tuple[jax.Array, jax.Array]:
+    """``(R, C)`` bool flags as ``(R, W, 32)`` bits (padded with False) and ``(R, W)`` uint32
+    words, ``W = ceil(C / 32)``: bit ``b`` of word ``w`` is column ``32 w + b``."""
+    n_rows, n_cols = flags.shape
+    n_words = -(-n_cols // _WORD)
+    padded = jnp.pad(flags, ((0, 0), (0, n_words * _WORD - n_cols)))
+    bits = padded.reshape(n_rows, n_words, _WORD)
+    return bits, jnp.sum(bits.astype(jnp.uint32) << _PLACE, axis=2, dtype=jnp.uint32)
+
+
 def running_count(flags) -> tuple[jax.Array, jax.Array]:
     """Inclusive running count of ``flags`` along each row, and each row's total.
 
@@ -300,17 +310,14 @@ def running_count(flags) -> tuple[jax.Array, jax.Array]:
         ``(rank, total)``: ``(R, C)`` and ``(R,)`` int32.
     """
     n_rows, n_cols = flags.shape
-    n_words = -(-n_cols // _WORD)
-    padded = jnp.pad(flags, ((0, 0), (0, n_words * _WORD - n_cols)))
-    bits = padded.reshape(n_rows, n_words, _WORD)
-    words = jnp.sum(bits.astype(jnp.uint32) << _PLACE, axis=2, dtype=jnp.uint32)  # (R, words)
+    bits, words = _pack(flags)
     per_word = lax.population_count(words).astype(jnp.int32)
     before = jnp.cumsum(per_word, axis=1, dtype=jnp.int32) - per_word
     below = (np.uint32(1) << _PLACE) - np.uint32(1)  # the bits below each place
     within = lax.population_count(words[:, :, None] & below).astype(jnp.int32)
     rank = before[:, :, None] + within + bits.astype(jnp.int32)
     total = jnp.sum(per_word, axis=1, dtype=jnp.int32)
-    return rank.reshape(n_rows, n_words * _WORD)[:, :n_cols], total
+    return rank.reshape(n_rows, -1)[:, :n_cols], total
 
 
 _DIRECT_WORDS = 16  # up to this many words per row, count them directly; else bisect
@@ -357,10 +364,8 @@ def first_true_columns(flags, k: int) -> tuple[jax.Array, jax.Array]:
         ``(columns, count)``: ``(R, k)`` and ``(R,)`` int32.
     """
     n_rows, n_cols = flags.shape
-    n_words = -(-n_cols // _WORD)
-    padded = jnp.pad(flags, ((0, 0), (0, n_words * _WORD - n_cols)))
-    bits = padded.reshape(n_rows, n_words, _WORD).astype(jnp.uint32)
-    words = jnp.sum(bits << _PLACE, axis=2, dtype=jnp.uint32)  # (R, words)
+    words = _pack(flags)[1]
+    n_words = words.shape[1]
     per_word = lax.population_count(words).astype(jnp.int32)
     through = jnp.cumsum(per_word, axis=1, dtype=jnp.int32)  # True entries up to each word
     entry = np.arange(k, dtype=np.int32)[None, :]  # (1, k): 0-based rank among the True
