@@ -726,15 +726,21 @@ def test_all_pairs_compaction_gives_jaxmds_own_lists_in_its_order(dim):
         np.testing.assert_array_equal(np.asarray(idx), np.where(expected < m, expected, m))
 
 
+def _random_flags(width: int) -> np.ndarray:
+    """(9, width) random bool rows of varied density; row 0 all False, row 1 all True."""
+    rng = np.random.default_rng(width)
+    flags = rng.random((9, width)) < rng.random((9, 1))
+    flags[0] = False
+    flags[1] = True
+    return flags
+
+
 @pytest.mark.parametrize("width", [1, 31, 32, 33, 64, 180, 250])
 def test_running_count_is_cumsum(width):
     """The all-pairs compaction's packed-bit running count equals ``jnp.cumsum`` entry by
     entry, and its totals the row sums, for random flags of widths below, at and across the
     32-bit words (including an all-False and an all-True row)."""
-    rng = np.random.default_rng(width)
-    flags = rng.random((9, width)) < rng.random((9, 1))
-    flags[0] = False
-    flags[1] = True
+    flags = _random_flags(width)
     rank, total = jax.jit(_jaxmd.running_count)(jnp.asarray(flags))
     np.testing.assert_array_equal(np.asarray(rank), np.cumsum(flags, axis=1))
     np.testing.assert_array_equal(np.asarray(total), flags.sum(axis=1))
@@ -748,10 +754,7 @@ def test_first_true_columns_are_numpys_nonzero(width):
     flags of widths below, at and across the 32-bit words (up to 16 words per row, counted
     directly, and beyond, bisected), ``k`` below and above the widths, an all-False and an
     all-True row."""
-    rng = np.random.default_rng(width)
-    flags = rng.random((9, width)) < rng.random((9, 1))
-    flags[0] = False
-    flags[1] = True
+    flags = _random_flags(width)
     for k in (1, 5, 40, 300):
         columns, count = jax.jit(_jaxmd.first_true_columns, static_argnums=1)(jnp.asarray(flags), k)
         expected = np.full((9, k), width)
